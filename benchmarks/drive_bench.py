@@ -11,10 +11,16 @@ scheduled is printed). Round trips are also summarised without the first and las
 :data:`EDGE_S` seconds, where the drives' start-up (viewers being built) and ending (analysis,
 storage) run at the same time. The load average is printed before and after.
 
+With ``--probe`` the machine itself is watched at the same time: one probe process per CPU,
+pinned to it and scheduled ``SCHED_FIFO`` above the sim host, wakes every millisecond and
+records every wake-up later than :data:`PROBE_REPORT_S`. Nothing of the studio can delay it, so
+a probe stall is the machine's (a virtual CPU not running, kernel work); each late tick of the
+sim host is matched against the probes' stalls at the same moment.
+
 Usage::
 
     .venv/bin/python benchmarks/drive_bench.py [--drives 8] [--seconds 60] [--condition cruise_50]
-        [--no-viewers] [--json]
+        [--no-viewers] [--probe] [--json]
 
 Targets (issue 5): no tick later than 5 ms behind its deadline, p99 lateness under 2 ms;
 pedal-to-state round trip p99 under 20 ms.
@@ -44,6 +50,75 @@ REPO = Path(__file__).resolve().parents[1]
 ADMIN_TOKEN = "bench-admin-token-0123456789abcdef"
 PEDAL_PERIOD_S = 0.02
 EDGE_S = 5.0
+PROBE_PERIOD_S = 0.001
+PROBE_REPORT_S = 0.001
+PROBE_PRIORITY = 20  # above the sim host's SCHED_FIFO priority
+
+
+def _probe_main(cpu: int, seconds: float, out: Any) -> None:
+    """One probe process: pinned to ``cpu``, wakes every :data:`PROBE_PERIOD_S` and sends
+    back every wake-up later than :data:`PROBE_REPORT_S` as (deadline, lateness) pairs."""
+    os.sched_setaffinity(0, {cpu})
+    with contextlib.suppress(OSError, PermissionError):
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PROBE_PRIORITY))
+    stalls: list[tuple[float, float]] = []
+    deadline = time.perf_counter()
+    end = deadline + seconds
+    while deadline < end:
+        deadline += PROBE_PERIOD_S
+        wait = deadline - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+        late = time.perf_counter() - deadline
+        if late > PROBE_REPORT_S:
+            stalls.append((deadline, late))
+        if late > 0.1:
+            deadline = time.perf_counter()
+    out.send(stalls)
+    out.close()
+
+
+def _start_probes(seconds: float) -> list[tuple[int, Any, Any]]:
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    probes = []
+    for cpu in sorted(os.sched_getaffinity(0)):
+        receive, send = ctx.Pipe(duplex=False)
+        process = ctx.Process(target=_probe_main, args=(cpu, seconds, send), daemon=True)
+        process.start()
+        send.close()
+        probes.append((cpu, process, receive))
+    return probes
+
+
+def _probe_report(probes: list[tuple[int, Any, Any]], host: dict[str, Any]) -> dict[str, Any]:
+    """The probes' stalls, and which late sim-host ticks fell on one of them."""
+    stalls: dict[int, list[tuple[float, float]]] = {}
+    for cpu, process, receive in probes:
+        stalls[cpu] = receive.recv() if receive.poll(60) else []
+        process.join(10)
+    start = host.get("first_deadline_s")
+    matched = 0
+    for tick in host["worst"]:
+        tick["machine_stall_cpus"] = []
+        if start is None:
+            continue
+        t0 = start + tick["at_s"]
+        t1 = t0 + tick["late_s"]
+        for cpu, events in stalls.items():
+            if any(d < t1 and d + late > t0 for d, late in events):
+                tick["machine_stall_cpus"].append(cpu)
+        matched += bool(tick["machine_stall_cpus"])
+    return {
+        "cpus": sorted(stalls),
+        "stalls_over_1ms": {cpu: len(v) for cpu, v in stalls.items()},
+        "stalls_over_5ms": {cpu: sum(late > 0.005 for _, late in v) for cpu, v in stalls.items()},
+        "max_stall_ms": {
+            cpu: max((late for _, late in v), default=0.0) * 1e3 for cpu, v in stalls.items()
+        },
+        "late_ticks_on_a_machine_stall": matched,
+    }
 
 
 def _free_port() -> int:
@@ -208,6 +283,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--condition", default="cruise_50")
     parser.add_argument("--no-viewers", action="store_true", help="no viewer sockets")
+    parser.add_argument("--probe", action="store_true", help="watch the machine's own stalls")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     load_before = _load()
@@ -219,7 +295,14 @@ def main() -> None:
         try:
             _wait_healthy(base, server)
             trials = _session(base, args.drives, args.condition)
+            probes = _start_probes(args.seconds + 15) if args.probe else []
             results = asyncio.run(_run(ws_base, trials, args.seconds, not args.no_viewers))
+            host = httpx.get(
+                f"{base}/api/drive/host",
+                params={"seconds": args.seconds + 30, "threshold_ms": 2.0},
+                headers={"Authorization": f"Bearer {ADMIN_TOKEN}"},
+                timeout=30,
+            ).json()
         finally:
             server.terminate()
             server.wait(30)
@@ -254,6 +337,8 @@ def main() -> None:
             np.mean([r["viewer_bytes"] / r["seconds"] / 1024 for r in results])
         ),
         "cpu_count": os.cpu_count(),
+        "host": host,
+        "probe": _probe_report(probes, host) if probes else None,
     }
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -281,6 +366,31 @@ def main() -> None:
         f"  state stream {summary['state_rate_hz_per_drive']:.0f} Hz per drive, viewer "
         f"{summary['viewer_kib_per_s_per_drive']:.0f} KiB/s per drive"
     )
+    print(
+        f"  sim host scheduler: {host['ticks']} ticks, woke p99 {host['wake_p99_s'] * 1e3:.2f} ms"
+        f" max {host['wake_max_s'] * 1e3:.2f} ms, gc {host['gc_total_s'] * 1e3:.1f} ms in all;"
+        f" ticks > 2 ms late: {host['late_ticks']} {host['causes']}"
+    )
+    for tick in host["worst"][:10]:
+        machine = ""
+        if summary["probe"] is not None:
+            cpus = tick["machine_stall_cpus"]
+            machine = f"; machine stall on CPU {cpus}" if cpus else "; no machine stall"
+        print(
+            f"    at {tick['at_s']:7.2f} s late {tick['late_s'] * 1e3:6.2f} ms ({tick['cause']}):"
+            f" woke {tick['wake_late_s'] * 1e3:.2f} ms late, previous work"
+            f" {tick['previous_work_s'] * 1e3:.2f} ms, gc {tick['gc_s'] * 1e3:.2f} ms,"
+            f" commands {tick['commands_s'] * 1e3:.2f} ms, {tick['drives']} drives{machine}"
+        )
+    if summary["probe"] is not None:
+        probe = summary["probe"]
+        print(
+            f"  machine probes (SCHED_FIFO {PROBE_PRIORITY}, 1 ms period, one per CPU):"
+            f" stalls > 1 ms {probe['stalls_over_1ms']}, > 5 ms {probe['stalls_over_5ms']},"
+            f" max {{{', '.join(f'{c}: {v:.2f}' for c, v in probe['max_stall_ms'].items())}}} ms;"
+            f" late sim-host ticks during a machine stall:"
+            f" {probe['late_ticks_on_a_machine_stall']} of {host['late_ticks']}"
+        )
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """Real-time drives: the drive socket ``/ws/drive/{trial}``, drive sessions, the 3D viewer.
 
 ``backend.app.create_app`` calls :func:`register` when this package exists. It adds the viewer
-proxy (``/viewer/{key}/``), the drive socket and a :class:`~backend.drive.manager.DriveManager`
+proxy (``/viewer/{key}/``), the drive socket, the sim host's diagnostics
+(``GET /api/drive/host``) and a :class:`~backend.drive.manager.DriveManager`
 (``app.state.drive_manager``). The app's lifespan opens the manager (its sim host, the process
 that runs every drive's real-time loop, :mod:`backend.drive.realtime`, starts with the first
 drive socket) and, at shutdown, discards the running drives and stops the sim host.
@@ -25,7 +26,7 @@ if TYPE_CHECKING:
 def register(app: FastAPI) -> DriveManager:
     """Wire drives into ``app`` (uses ``app.state.session_factory`` and ``trace_store``)."""
     from backend import viewer
-    from backend.drive import ws
+    from backend.drive import diagnostics, ws
     from backend.drive.manager import DriveManager
     from backend.viewer import replay
 
@@ -33,6 +34,7 @@ def register(app: FastAPI) -> DriveManager:
     manager = DriveManager(app.state.session_factory, app.state.trace_store, registry)
     app.state.drive_manager = manager
     app.include_router(ws.router)
+    app.include_router(diagnostics.make_router(manager))
     replays = replay.ReplayManager(registry, app.state.trace_store)
     app.state.replay_manager = replays
     app.include_router(replay.make_router(replays))

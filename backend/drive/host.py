@@ -5,7 +5,7 @@
 shutdown (it is also a daemon process, so it dies with the server). The web process talks to
 it through
 
-- a command pipe (start, cruise on/off, end, info, stop), written under a lock by whoever
+- a command pipe (start, cruise on/off, end, info, timeline, stop), written under a lock by whoever
   calls :meth:`SimHost.send` (a few hundred bytes; never blocks meaningfully);
 - shared-memory pedal slots (:class:`~backend.drive.realtime.PedalSlots`), written by the
   event loop without any lock;
@@ -30,7 +30,14 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from backend.drive.realtime import RECORD_FIELDS, SLOT_WIDTH, PedalSlots, TickOut, serve
+from backend.drive.realtime import (
+    RECORD_FIELDS,
+    SLOT_WIDTH,
+    TIMELINE_FIELDS,
+    PedalSlots,
+    TickOut,
+    serve,
+)
 
 log = logging.getLogger(__name__)
 
@@ -232,6 +239,19 @@ class SimHost:
         finally:
             self._info.pop(token, None)
 
+    def timeline(self, timeout_s: float = 10.0) -> np.ndarray:
+        """The scheduler's record of its last ticks (rows of
+        :data:`~backend.drive.realtime.TIMELINE_FIELDS`, oldest first)."""
+        token = next(self._ids)
+        done, out = threading.Event(), []
+        self._info[token] = (done, out)
+        try:
+            if not self.send("timeline", token) or not done.wait(timeout_s):
+                raise HostUnavailable("the simulation host did not answer")
+            return out[0]
+        finally:
+            self._info.pop(token, None)
+
     # ---- the relay thread ---------------------------------------------------------------
     def _relay_main(self) -> None:
         events, listener = self._events, self._listener
@@ -263,6 +283,12 @@ class SimHost:
                     waiter = self._info.get(event[1])
                     if waiter is not None:
                         waiter[1].extend(event[2:])
+                        waiter[0].set()
+                elif kind == "timeline":
+                    rows = np.frombuffer(events.recv_bytes(), dtype=np.float64)
+                    waiter = self._info.get(event[1])
+                    if waiter is not None:
+                        waiter[1].append(rows.reshape(event[2], len(TIMELINE_FIELDS)))
                         waiter[0].set()
         except (EOFError, OSError):
             pass

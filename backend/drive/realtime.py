@@ -37,7 +37,8 @@ another pipe, written by a sender thread so that a slow reader never stalls the 
 ``("host", scheduling)``, ``("ready", drive)``, ``("ticks", [TickOut, …])`` (ticks that stream
 a state or carry notices), ``("ended", drive, store, reason, error, scheduling, skipped,
 n_chunks)`` followed by raw float64 buffers (lateness values, then ``n_chunks`` record chunks
-of ``len(RECORD_FIELDS)`` columns) and ``("info", …)``.
+of ``len(RECORD_FIELDS)`` columns), ``("info", …)`` and ``("timeline", token, rows)`` followed
+by the scheduler's :class:`Timeline` as one raw buffer.
 """
 
 from __future__ import annotations
@@ -83,6 +84,7 @@ SWITCH_INTERVAL_S = 0.0005  # bounds how long the sender thread can keep the loo
 _COL_THROTTLE = len(STATE_FIELDS)
 _COL_BRAKE = _COL_THROTTLE + 1
 _CHUNK_TICKS = 6000  # recording grows in 60 s chunks
+TIMELINE_TICKS = 1 << 16  # the scheduler's own record of its last ~11 minutes of ticks
 _READ_TRIES = 4
 _I = STATE_INDEX
 
@@ -220,6 +222,99 @@ class LatenessStats:
             "skipped": self.skipped,
             "scheduling": self.scheduling,
         }
+
+
+TIMELINE_FIELDS: tuple[str, ...] = (
+    "deadline_s",  # the tick's deadline (time.perf_counter, CLOCK_MONOTONIC)
+    "woke_s",  # when the loop had control again after waiting for the deadline
+    "last_start_s",  # when the tick's last drive started (its lateness is the tick's worst)
+    "done_s",  # when the tick's work (all drives, hand-off, preparation) was done
+    "gc_s",  # time in Python's garbage collector since the previous tick's work was done
+    "commands_s",  # time handling commands (starting/ending drives) in the same span
+    "drives",  # drives run in the tick
+)
+
+
+class Timeline:
+    """The scheduler's record of its last :data:`TIMELINE_TICKS` ticks (a ring of
+    :data:`TIMELINE_FIELDS` rows), so that a late tick can be told apart: the previous tick's
+    work or a command ran past the deadline, the garbage collector ran, or the loop was simply
+    woken late (other threads, or the machine itself: a virtual CPU that is not running)."""
+
+    def __init__(self, ticks: int = TIMELINE_TICKS) -> None:
+        self._rows = np.zeros((ticks, len(TIMELINE_FIELDS)))
+        self.count = 0
+        self.gc_s = 0.0
+        self.commands_s = 0.0
+        self._gc_started: float | None = None
+
+    def gc_callback(self, phase: str, info: dict[str, Any]) -> None:
+        """For ``gc.callbacks``: adds up the time spent collecting."""
+        if phase == "start":
+            self._gc_started = time.perf_counter()
+        elif self._gc_started is not None:
+            self.gc_s += time.perf_counter() - self._gc_started
+            self._gc_started = None
+
+    def add(
+        self, deadline: float, woke: float, last_start: float, done: float, drives: int
+    ) -> None:
+        """One tick; the garbage-collection and command times gathered since are reset."""
+        row = self._rows[self.count % self._rows.shape[0]]
+        row[:] = (deadline, woke, last_start, done, self.gc_s, self.commands_s, drives)
+        self.gc_s = self.commands_s = 0.0
+        self.count += 1
+
+    def rows(self) -> np.ndarray:
+        """The recorded ticks, oldest first."""
+        size = self._rows.shape[0]
+        if self.count <= size:
+            return self._rows[: self.count].copy()
+        k = self.count % size
+        return np.concatenate([self._rows[k:], self._rows[:k]])
+
+
+def late_ticks(rows: np.ndarray, threshold_s: float) -> list[dict[str, Any]]:
+    """The ticks of a :class:`Timeline` whose worst drive started more than ``threshold_s``
+    after the deadline, each with its likely cause:
+
+    - ``overrun``: the previous tick's work was still running at this deadline;
+    - ``commands``: starting or ending drives took most of the delay;
+    - ``gc``: Python's garbage collector took most of it;
+    - ``work``: the loop woke in time but the drives before the last one took long;
+    - ``woke late``: none of these: the loop was not run on time (other threads of higher or
+      equal priority, or the machine itself: a virtual CPU that was not running).
+    """
+    out: list[dict[str, Any]] = []
+    if rows.size == 0:
+        return out
+    deadline, woke, last_start, done, gc_s, commands_s, drives = rows.T
+    late = last_start - deadline
+    for i in np.flatnonzero(late > threshold_s):
+        wake = woke[i] - deadline[i]
+        if i > 0 and done[i - 1] > deadline[i]:
+            cause = "overrun"
+        elif commands_s[i] > 0.5 * late[i]:
+            cause = "commands"
+        elif gc_s[i] > 0.5 * late[i]:
+            cause = "gc"
+        elif last_start[i] - woke[i] > wake:
+            cause = "work"
+        else:
+            cause = "woke late"
+        out.append(
+            {
+                "at_s": float(deadline[i] - deadline[0]),
+                "late_s": float(late[i]),
+                "wake_late_s": float(wake),
+                "previous_work_s": float(done[i - 1] - woke[i - 1]) if i > 0 else 0.0,
+                "gc_s": float(gc_s[i]),
+                "commands_s": float(commands_s[i]),
+                "drives": int(drives[i]),
+                "cause": cause,
+            }
+        )
+    return out
 
 
 class TickOut(NamedTuple):
@@ -424,6 +519,7 @@ class _Host:
         self.drives: dict[int, DriveSim] = {}
         self.scheduling = "normal"
         self.running = True
+        self.timeline = Timeline()
 
     def handle(self, command: tuple[Any, ...]) -> None:
         kind = command[0]
@@ -448,6 +544,9 @@ class _Host:
         elif kind == "info":
             modules = sorted(name for name in sys.modules if not name.startswith("_"))
             self.sender.put(("info", command[1], self.scheduling, modules))
+        elif kind == "timeline":
+            rows = self.timeline.rows()
+            self.sender.put(("timeline", command[1], rows.shape[0]), [rows])
         elif kind == "stop":
             for drive_id in list(self.drives):
                 drive = self.drives.pop(drive_id)
@@ -472,9 +571,11 @@ class _Host:
             if not self.commands.poll(timeout_s):
                 return True
             while self.running and self.commands.poll(0):
-                if deadline is not None and deadline - time.perf_counter() < COMMAND_BUDGET_S:
+                started = time.perf_counter()
+                if deadline is not None and deadline - started < COMMAND_BUDGET_S:
                     return False
                 self.handle(self.commands.recv())
+                self.timeline.commands_s += time.perf_counter() - started
         except (EOFError, OSError):  # the web process is gone
             self.running = False
         return True
@@ -494,16 +595,21 @@ class _Host:
                     time.sleep(max(deadline - time.perf_counter(), 0.0))
             if not self.running:
                 break
-            late = time.perf_counter() - deadline
+            woke = time.perf_counter()
+            late = woke - deadline
             if late > MAX_BEHIND_S:
                 dropped = int(late / TICK_S)
                 for drive in self.drives.values():
                     drive.lateness.skipped += dropped
                 deadline += dropped * TICK_S
-            self.run_tick(deadline)
+            drives = len(self.drives)
+            last_start = self.run_tick(deadline)
+            self.timeline.add(deadline, woke, last_start, time.perf_counter(), drives)
 
-    def run_tick(self, deadline: float) -> None:
+    def run_tick(self, deadline: float) -> float:
+        """One tick of every drive; when the last drive's tick started."""
         out: list[TickOut] = []
+        now = deadline
         for drive_id, drive in list(self.drives.items()):
             now = time.perf_counter()
             try:
@@ -524,6 +630,7 @@ class _Host:
                 self._ended(drive_id, drive.end[0], drive.end[1], None, drive)
             else:
                 drive.prepare()
+        return now
 
 
 def _warm_up() -> None:
@@ -542,7 +649,7 @@ def serve(commands: Connection, events: Connection, pedal_buffer: Any) -> None:
     """The sim host's main function (runs in its own process until ``("stop",)``).
 
     Commands: ``("start", DriveSpec)``, ``("cruise", drive, enabled)``, ``("end", drive,
-    store, reason)``, ``("info", token)`` and ``("stop",)``.
+    store, reason)``, ``("info", token)``, ``("timeline", token)`` and ``("stop",)``.
     """
     scheduling = raise_priority()
     sys.setswitchinterval(SWITCH_INTERVAL_S)
@@ -553,6 +660,7 @@ def serve(commands: Connection, events: Connection, pedal_buffer: Any) -> None:
     sender.start()
     host = _Host(commands, sender, PedalSlots(pedal_buffer))
     host.scheduling = scheduling
+    gc.callbacks.append(host.timeline.gc_callback)
     sender.put(("host", scheduling))
     try:
         host.loop()

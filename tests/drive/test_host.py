@@ -20,11 +20,14 @@ from backend.drive.realtime import (
     RECORD_FIELDS,
     SLOT_WIDTH,
     TICK_S,
+    TIMELINE_FIELDS,
     DriveSim,
     DriveSpec,
     PedalSample,
     PedalSlots,
     TickOut,
+    Timeline,
+    late_ticks,
 )
 from sim_core.layout import STATE_INDEX
 from sim_core.params import load_vehicle
@@ -143,6 +146,53 @@ class _Listener:
         self.lost.set()
 
 
+def test_the_timeline_keeps_the_newest_ticks_oldest_first() -> None:
+    timeline = Timeline(ticks=4)
+    assert timeline.rows().shape == (0, len(TIMELINE_FIELDS))
+    timeline.gc_callback("start", {})
+    timeline.gc_callback("stop", {})
+    assert timeline.gc_s > 0
+    for k in range(6):
+        timeline.commands_s = 0.001 * k
+        timeline.add(float(k), k + 0.1, k + 0.2, k + 0.3, 2)
+    rows = timeline.rows()
+    assert rows[:, 0].tolist() == [2.0, 3.0, 4.0, 5.0]
+    np.testing.assert_allclose(rows[:, 5], [0.002, 0.003, 0.004, 0.005])
+    assert rows[0, 4] == 0.0  # the collection counted in the first tick only (gone by now)
+    assert timeline.gc_s == 0.0 and timeline.commands_s == 0.0
+
+
+def _rows(*ticks: tuple[float, float, float, float, float, float]) -> np.ndarray:
+    """Timeline rows from (woke, last_start, done, gc, commands) offsets in ms after each
+    deadline, deadlines 10 ms apart, one drive."""
+    out = []
+    for k, (woke, start, done, gc_ms, commands_ms) in enumerate(ticks):
+        t = 10.0 * k
+        row = (t, t + woke, t + start, t + done, gc_ms, commands_ms, 1)
+        out.append([v / 1e3 if i < 6 else v for i, v in enumerate(row)])
+    return np.array(out)
+
+
+def test_late_ticks_are_explained() -> None:
+    rows = _rows(
+        (0.1, 0.2, 0.5, 0, 0),  # on time
+        (6.0, 6.1, 6.4, 0, 0),  # woke late, nothing of ours ran: the machine or other threads
+        (0.1, 0.2, 12.0, 0, 0),  # on time, but its work ran past the next deadline ...
+        (2.5, 2.6, 3.0, 0, 0),  # ... so this one is an overrun
+        (4.0, 4.2, 4.5, 0, 3.5),  # a drive was being built
+        (4.0, 4.2, 4.5, 3.8, 0),  # the garbage collector ran
+        (0.1, 5.0, 5.2, 0, 0),  # woke in time, the drives before the last took long
+    )
+    listed = late_ticks(rows, threshold_s=0.002)
+    assert [t["cause"] for t in listed] == ["woke late", "overrun", "commands", "gc", "work"]
+    assert [round(t["at_s"], 3) for t in listed] == [0.01, 0.03, 0.04, 0.05, 0.06]
+    assert listed[0]["late_s"] == pytest.approx(0.0061)
+    assert listed[0]["wake_late_s"] == pytest.approx(0.006)
+    assert listed[1]["previous_work_s"] == pytest.approx(0.0119)
+    assert late_ticks(rows, threshold_s=0.1) == []
+    assert late_ticks(np.zeros((0, len(TIMELINE_FIELDS))), 0.0) == []
+
+
 def _wait(condition, timeout_s: float = 30.0) -> None:
     end = time.monotonic() + timeout_s
     while not condition():
@@ -181,6 +231,16 @@ def test_the_sim_host_runs_drives_in_its_own_process_without_web_code() -> None:
         np.testing.assert_allclose(np.diff(time_s), TICK_S, atol=1e-9)
         assert 0.4 in record[:, RECORD_FIELDS.index("throttle")]
         host.release_slot(slot)
+
+        timeline = host.timeline()  # the scheduler's own record: one row per tick with a drive
+        assert timeline.shape == (len(record), len(TIMELINE_FIELDS))
+        deadline, woke, last_start, done, gc_s, commands_s, drives = timeline.T
+        np.testing.assert_allclose(np.diff(deadline), TICK_S, atol=1e-9)
+        assert (
+            np.all(woke >= deadline) and np.all(last_start >= woke) and np.all(done >= last_start)
+        )
+        assert np.all(drives == 1) and np.all(gc_s >= 0) and np.all(commands_s >= 0)
+        np.testing.assert_allclose(np.sort(last_start - deadline), np.sort(ended.lateness_s))
 
         assert host.acquire_slot() != host.acquire_slot()
         with pytest.raises(HostUnavailable):

@@ -110,6 +110,20 @@ def test_drive_of_start_50_matches_a_headless_run_of_the_same_pedals(
     assert listed["metrics"]["response_delay_s"] is not None
     assert listed["metrics"]["peak_accel_mps2"] > 0
 
+    # the sim host's own account of its ticks, for the admin only
+    forbidden = live_server.http.get("/api/drive/host", headers=bearer(token))
+    assert forbidden.status_code == 403
+    bad = live_server.http.get("/api/drive/host", params={"seconds": 0}, headers=ADMIN)
+    assert bad.status_code == 422 and "seconds" in bad.text
+    report = live_server.http.get("/api/drive/host", params={"threshold_ms": 0}, headers=ADMIN)
+    assert report.status_code == 200, report.text
+    host = report.json()
+    assert host["scheduling"] == listed["lateness"]["scheduling"]
+    assert host["ticks"] >= ticks  # every tick that ran a drive (this one and no other)
+    assert 0 <= host["lateness_p50_s"] <= host["lateness_p99_s"] <= host["lateness_max_s"]
+    assert host["lateness_max_s"] == pytest.approx(listed["lateness"]["max_s"], abs=1e-6)
+    assert host["late_ticks"] == sum(host["causes"].values()) > 0  # threshold 0: all are late
+
 
 BAD_MESSAGES = [
     ("not json at all", "body"),
