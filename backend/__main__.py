@@ -1,10 +1,13 @@
 """``python -m backend`` (what ``make run`` calls): serve the studio with uvicorn.
 
 One worker, no auto-reload, websocket per-message deflate off (lower latency for the drive
-socket). Prints the URLs and, on the very first start, the generated admin token.
+socket), start-up objects frozen out of the garbage collector (``gc.freeze``). Prints the
+URLs and, on the very first start, the generated admin token.
 """
 
 from __future__ import annotations
+
+import gc
 
 import uvicorn
 
@@ -27,6 +30,11 @@ def main() -> None:
             f"    {token}\n  set STUDIO_ADMIN_TOKEN to use your own instead.",
             flush=True,
         )
+    # What start-up made (libraries, routes, models: ~200 000 objects) is kept out of the
+    # garbage collector's reach: a full collection of it holds the event loop, and with it
+    # every drive's state stream, for ~70 ms.
+    gc.collect()
+    gc.freeze()
     uvicorn.run(
         app,
         host=settings.host,

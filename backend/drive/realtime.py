@@ -32,6 +32,12 @@ Recording. Every tick appends one row: all ``sim_core.layout.STATE_FIELDS`` plus
 ``throttle`` and ``brake`` (0..1), i.e. a uniform 100 Hz trace whose ``time_s`` is the
 simulated time since the drive started.
 
+Memory. Nothing inside a tick touches memory that is not resident yet: recording chunks and
+lateness buffers are made ready (written once) outside ticks and reused (:class:`ChunkPool`),
+and the process locks its pages (``mlockall``) and keeps its freed heap where it may
+(:func:`lock_memory`; reported with the scheduling). On a virtual machine a page fault can
+hold the virtual CPU for milliseconds while the host supplies the page.
+
 Protocol. Commands arrive on a pipe as tuples (:func:`serve` lists them); events leave on
 another pipe, written by a sender thread so that a slow reader never stalls the loop:
 ``("host", scheduling)``, ``("ready", drive)``, ``("ticks", [TickOut, …])`` (ticks that stream
@@ -44,12 +50,15 @@ by the scheduler's :class:`Timeline` as one raw buffer.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
 import gc
 import os
 import queue
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any, NamedTuple
@@ -83,7 +92,10 @@ IDLE_POLL_S = 1.0
 SWITCH_INTERVAL_S = 0.0005  # bounds how long the sender thread can keep the loop waiting
 _COL_THROTTLE = len(STATE_FIELDS)
 _COL_BRAKE = _COL_THROTTLE + 1
-_CHUNK_TICKS = 6000  # recording grows in 60 s chunks
+CHUNK_TICKS = 6000  # recording grows in 60 s chunks
+NEXT_CHUNK_AHEAD_TICKS = 500  # a drive's next recording chunk is made ready 5 s ahead
+POOL_KEEP = 32  # ready recording chunks kept for reuse (~100 MiB)
+PRESTARTED_CHUNKS = 8  # made ready when the sim host starts: eight drives' first minute
 TIMELINE_TICKS = 1 << 16  # the scheduler's own record of its last ~11 minutes of ticks
 _READ_TRIES = 4
 _I = STATE_INDEX
@@ -180,30 +192,87 @@ class DisplayJerk:
         return self.value
 
 
-class LatenessStats:
-    """Tick lateness samples (s) and their summary."""
+def _ready(array: np.ndarray) -> np.ndarray:
+    """``array`` with every page written once, so that later writes never fault a page in."""
+    array.fill(0.0)
+    return array
 
-    def __init__(self, tick_s: float, scheduling: str = "normal") -> None:
+
+class ChunkPool:
+    """Recording chunks (:data:`CHUNK_TICKS` rows of ``RECORD_FIELDS``) made ready ahead.
+
+    A fresh buffer costs a page fault for every 4 KiB when it is first written: at 100 Hz,
+    eight drives would fault a page in about 100 times a second inside their ticks, and on a
+    virtual machine a page the host has to supply can hold the virtual CPU for milliseconds.
+    So chunks are allocated and written once outside ticks (a drive's first chunk when it is
+    built, its next one a few seconds before it is needed, at most one new chunk per gap
+    between ticks), and an ended drive's chunks are reused once they have been sent.
+    """
+
+    def __init__(self, keep: int = POOL_KEEP) -> None:
+        self._free: deque[np.ndarray] = deque()  # given back by the sender thread
+        self.keep = keep
+        self.made = 0
+        self.budget = 1  # new chunks that may still be made before the next tick
+
+    def take(self, *, may_make: bool = True) -> np.ndarray | None:
+        """A ready chunk: a reused one, else a new one (None when ``may_make`` is false and
+        the gap's budget is spent)."""
+        with contextlib.suppress(IndexError):
+            return self._free.popleft()
+        if not may_make and self.budget <= 0:
+            return None
+        self.budget -= 1
+        self.made += 1
+        return _ready(np.empty((CHUNK_TICKS, len(RECORD_FIELDS))))
+
+    def give(self, chunks: list[np.ndarray]) -> None:
+        """Chunks that are no longer used (kept up to :attr:`keep` for reuse)."""
+        for chunk in chunks:
+            if len(self._free) < self.keep and chunk.shape == (CHUNK_TICKS, len(RECORD_FIELDS)):
+                self._free.append(chunk)
+
+    @property
+    def free(self) -> int:
+        """Ready chunks waiting to be used."""
+        return len(self._free)
+
+
+class LatenessStats:
+    """Tick lateness samples (s) and their summary.
+
+    The samples go into a float64 buffer of ``capacity`` values made ready (every page written)
+    when the statistics are made, so that adding one in a tick never touches new memory; it
+    doubles when full.
+    """
+
+    def __init__(self, tick_s: float, scheduling: str = "normal", capacity: int = 1024) -> None:
         self.tick_s = tick_s
         self.scheduling = scheduling
-        self._values: list[float] = []
+        self._buffer = _ready(np.empty(max(capacity, 1)))
+        self._count = 0
         self.skipped = 0
 
     @classmethod
     def of(cls, tick_s: float, values: np.ndarray, skipped: int, scheduling: str) -> LatenessStats:
         """Statistics of recorded ``values`` (s)."""
-        stats = cls(tick_s, scheduling)
-        stats._values = np.asarray(values, dtype=np.float64).tolist()
+        values = np.asarray(values, dtype=np.float64)
+        stats = cls(tick_s, scheduling, capacity=values.size)
+        stats._buffer[: values.size] = values
+        stats._count = values.size
         stats.skipped = skipped
         return stats
 
     def add(self, lateness_s: float) -> None:
         """Record one tick's lateness (s, >= 0)."""
-        self._values.append(lateness_s)
+        if self._count == self._buffer.size:
+            self._buffer = np.concatenate([self._buffer, _ready(np.empty(self._buffer.size))])
+        self._buffer[self._count] = lateness_s
+        self._count += 1
 
     def values(self) -> np.ndarray:
         """Every recorded lateness (s), in tick order."""
-        return np.asarray(self._values, dtype=np.float64)
+        return self._buffer[: self._count].copy()
 
     def summary(self) -> dict[str, Any]:
         """Count, mean, p99, max and missed deadlines (> :data:`MISSED_THRESHOLD_S`), the
@@ -212,7 +281,7 @@ class LatenessStats:
         if values.size == 0:
             values = np.zeros(1)
         return {
-            "ticks": len(self._values),
+            "ticks": self._count,
             "tick_s": self.tick_s,
             "mean_s": float(values.mean()),
             "p99_s": float(np.percentile(values, 99)),
@@ -349,14 +418,16 @@ class DriveSpec:
 class DriveSim:
     """One drive inside the sim host: model, cruise assist, road, recording, lateness."""
 
-    def __init__(self, spec: DriveSpec, scheduling: str) -> None:
+    def __init__(self, spec: DriveSpec, scheduling: str, pool: ChunkPool | None = None) -> None:
         self.spec = spec
         self.model = VehicleModel(spec.params, n=1, dt_s=DT_S)
         self.model.reset(speed_kph=0.0)
         self.cruise = spec.cruise_assist
-        self.lateness = LatenessStats(TICK_S, scheduling)
         self.ticks = 0
         self.max_ticks = round(spec.max_drive_s / TICK_S)
+        self.lateness = LatenessStats(TICK_S, scheduling, capacity=self.max_ticks)
+        self.pool = pool if pool is not None else ChunkPool(keep=0)
+        self._next_chunk: np.ndarray | None = self.pool.take()
         self.sample: PedalSample | None = None
         self.end: tuple[bool, str] | None = None  # (store, reason) once the drive is over
         self._chunks: list[np.ndarray] = []
@@ -417,9 +488,10 @@ class DriveSim:
             self._road_next = None
         model.step(throttle, brake, n_steps=STEPS_PER_TICK)
 
-        k = self.ticks % _CHUNK_TICKS
+        k = self.ticks % CHUNK_TICKS
         if k == 0:
-            self._chunks.append(np.empty((_CHUNK_TICKS, len(RECORD_FIELDS))))
+            chunk, self._next_chunk = self._next_chunk, None
+            self._chunks.append(chunk if chunk is not None else self.pool.take())
         row = self._chunks[-1][k]
         row[:_COL_THROTTLE] = x
         row[_COL_THROTTLE] = throttle
@@ -449,16 +521,30 @@ class DriveSim:
 
     def prepare(self) -> None:
         """Work for the next tick that does not depend on its input, done ahead (between
-        ticks): the road under the car at the current time and position."""
+        ticks): the road under the car at the current time and position, and the next
+        recording chunk when the current one is nearly full."""
+        if (
+            self._next_chunk is None
+            and CHUNK_TICKS - self.ticks % CHUNK_TICKS <= NEXT_CHUNK_AHEAD_TICKS
+            and self.ticks < self.max_ticks
+        ):
+            self._next_chunk = self.pool.take(may_make=False)
         if self._road is not None and self._road_next is None:
             x = self.model.x[0]
             t_s, at_m = x[_I["time_s"]], x[_I["distance_m"]]
             self._road_next = self._road.at(np.array([t_s]), np.array([at_m]))
 
+    def release(self) -> list[np.ndarray]:
+        """The drive's whole recording chunks (untrimmed), to give back to the pool once they
+        are no longer needed; the drive holds none afterwards."""
+        chunks = [*self._chunks, *([self._next_chunk] if self._next_chunk is not None else [])]
+        self._chunks, self._next_chunk = [], None
+        return chunks
+
     def record(self) -> list[np.ndarray]:
         """The recording so far: chunks of rows in ``RECORD_FIELDS`` order (last one trimmed)."""
         chunks = list(self._chunks)
-        used = self.ticks - (len(chunks) - 1) * _CHUNK_TICKS
+        used = self.ticks - (len(chunks) - 1) * CHUNK_TICKS
         if chunks:
             chunks[-1] = chunks[-1][:used]
         return chunks
@@ -483,16 +569,65 @@ def raise_priority() -> str:
     return "normal"
 
 
-class _Sender(threading.Thread):
-    """Writes events to the web process so the loop never blocks on a full pipe."""
+_MCL_CURRENT, _MCL_FUTURE = 1, 2
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_CAP_IPC_LOCK = 14
+KEEP_HEAP_BYTES = 1 << 30  # glibc keeps up to this much freed heap instead of trimming it
+MMAP_THRESHOLD_BYTES = 32 << 20  # allocations below this come from the (kept) heap
 
-    def __init__(self, conn: Connection) -> None:
+
+def _may_lock_all() -> bool:
+    """Whether locking every page cannot run into RLIMIT_MEMLOCK later (CAP_IPC_LOCK, or no
+    limit): with a finite limit a locked process's later allocations could fail."""
+    import resource
+
+    limit = resource.getrlimit(resource.RLIMIT_MEMLOCK)[0]
+    if limit == resource.RLIM_INFINITY:
+        return True
+    with contextlib.suppress(OSError, ValueError, StopIteration):
+        with open("/proc/self/status") as status:
+            line = next(x for x in status if x.startswith("CapEff:"))
+        return bool(int(line.split()[1], 16) >> _CAP_IPC_LOCK & 1)
+    return False
+
+
+def lock_memory() -> str:
+    """Keep the process's memory resident and its heap from shrinking: ``mlockall`` of current
+    and future pages (so nothing is faulted in lazily inside a tick later) and glibc told to keep
+    freed memory for reuse rather than give it back and fault it in again. What was done."""
+    libc_name = ctypes.util.find_library("c")
+    if sys.platform != "linux" or libc_name is None:
+        return "memory not locked (not Linux/glibc)"
+    libc = ctypes.CDLL(libc_name, use_errno=True)
+    with contextlib.suppress(AttributeError):
+        libc.mallopt(_M_TRIM_THRESHOLD, KEEP_HEAP_BYTES)
+        libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+    if not _may_lock_all():
+        return "memory not locked (no CAP_IPC_LOCK)"
+    if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
+        return f"memory not locked ({os.strerror(ctypes.get_errno())})"
+    return "memory locked"
+
+
+class _Sender(threading.Thread):
+    """Writes events to the web process so the loop never blocks on a full pipe; recording
+    chunks that went with an event go back to the pool once written."""
+
+    def __init__(self, conn: Connection, pool: ChunkPool) -> None:
         super().__init__(name="sim-host-sender", daemon=True)
         self._conn = conn
-        self._queue: queue.SimpleQueue[tuple[Any, list[np.ndarray]] | None] = queue.SimpleQueue()
+        self._pool = pool
+        self._queue: queue.SimpleQueue[tuple[Any, list[np.ndarray], list[np.ndarray]] | None] = (
+            queue.SimpleQueue()
+        )
 
-    def put(self, event: Any, buffers: list[np.ndarray] | None = None) -> None:
-        self._queue.put((event, buffers or []))
+    def put(
+        self,
+        event: Any,
+        buffers: list[np.ndarray] | None = None,
+        recycle: list[np.ndarray] | None = None,
+    ) -> None:
+        self._queue.put((event, buffers or [], recycle or []))
 
     def close(self) -> None:
         self._queue.put(None)
@@ -500,22 +635,27 @@ class _Sender(threading.Thread):
 
     def run(self) -> None:
         while (item := self._queue.get()) is not None:
-            event, buffers = item
+            event, buffers, recycle = item
             try:
                 self._conn.send(event)
                 for buffer in buffers:
                     self._conn.send_bytes(np.ascontiguousarray(buffer).data)
             except (BrokenPipeError, EOFError, OSError):
                 return
+            del buffers
+            self._pool.give(recycle)
 
 
 class _Host:
     """The scheduler loop and its drives (one instance in the sim process)."""
 
-    def __init__(self, commands: Connection, sender: _Sender, pedals: PedalSlots) -> None:
+    def __init__(
+        self, commands: Connection, sender: _Sender, pedals: PedalSlots, pool: ChunkPool
+    ) -> None:
         self.commands = commands
         self.sender = sender
         self.pedals = pedals
+        self.pool = pool
         self.drives: dict[int, DriveSim] = {}
         self.scheduling = "normal"
         self.running = True
@@ -526,7 +666,7 @@ class _Host:
         if kind == "start":
             spec: DriveSpec = command[1]
             try:
-                drive = DriveSim(spec, self.scheduling)
+                drive = DriveSim(spec, self.scheduling, self.pool)
             except Exception as exc:
                 error = f"the drive failed: {type(exc).__name__}: {exc}"
                 self._ended(spec.drive, False, "failed", error, None)
@@ -559,8 +699,9 @@ class _Host:
         chunks = drive.record() if drive is not None and store and drive.ticks > 0 else []
         lateness = drive.lateness.values() if drive is not None else np.zeros(0)
         skipped = drive.lateness.skipped if drive is not None else 0
+        recycle = drive.release() if drive is not None else []
         event = ("ended", drive_id, bool(chunks), reason, error, self.scheduling, skipped)
-        self.sender.put((*event, len(chunks)), [lateness, *chunks])
+        self.sender.put((*event, len(chunks)), [lateness, *chunks], recycle)
 
     def poll_commands(self, timeout_s: float, deadline: float | None = None) -> bool:
         """Wait up to ``timeout_s`` for commands and handle those that came, but stop
@@ -603,6 +744,7 @@ class _Host:
                     drive.lateness.skipped += dropped
                 deadline += dropped * TICK_S
             drives = len(self.drives)
+            self.pool.budget = 1
             last_start = self.run_tick(deadline)
             self.timeline.add(deadline, woke, last_start, time.perf_counter(), drives)
 
@@ -656,9 +798,12 @@ def serve(commands: Connection, events: Connection, pedal_buffer: Any) -> None:
     _warm_up()
     gc.collect()
     gc.freeze()  # what start-up made is never scanned again: collections stay short
-    sender = _Sender(events)
-    sender.start()
-    host = _Host(commands, sender, PedalSlots(pedal_buffer))
+    pool = ChunkPool()
+    sender = _Sender(events, pool)
+    sender.start()  # before locking: its stack is populated either way
+    scheduling = f"{scheduling}, {lock_memory()}"
+    pool.give([pool.take() for _ in range(PRESTARTED_CHUNKS)])
+    host = _Host(commands, sender, PedalSlots(pedal_buffer), pool)
     host.scheduling = scheduling
     gc.callbacks.append(host.timeline.gc_callback)
     sender.put(("host", scheduling))

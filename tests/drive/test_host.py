@@ -16,11 +16,13 @@ import pytest
 
 from backend.drive.host import EndedDrive, HostUnavailable, SimHost
 from backend.drive.realtime import (
+    CHUNK_TICKS,
     INPUT_TIMEOUT_S,
     RECORD_FIELDS,
     SLOT_WIDTH,
     TICK_S,
     TIMELINE_FIELDS,
+    ChunkPool,
     DriveSim,
     DriveSpec,
     PedalSample,
@@ -146,6 +148,44 @@ class _Listener:
         self.lost.set()
 
 
+def test_the_chunk_pool_reuses_chunks_and_makes_one_new_chunk_per_gap() -> None:
+    pool = ChunkPool(keep=2)
+    first = pool.take()
+    assert first is not None and first.shape == (CHUNK_TICKS, len(RECORD_FIELDS))
+    assert not first.any()  # written once (zeros): no page is faulted in later
+    assert pool.take(may_make=False) is None  # this gap's new chunk is spent ...
+    pool.budget = 1
+    second = pool.take(may_make=False)  # ... the next gap may make one
+    assert second is not None and pool.made == 2
+    pool.give([first, second, np.zeros((3, len(RECORD_FIELDS))), pool.take()])
+    assert pool.free == 2  # kept up to `keep`, and only whole chunks
+    assert pool.take(may_make=False) is first and pool.take() is second
+
+
+def test_a_drive_records_across_chunks_with_the_next_one_made_ready_ahead() -> None:
+    pool = ChunkPool(keep=4)
+    drive = DriveSim(_spec(), "normal", pool)
+    assert pool.made == 1
+    throttle = np.where(np.arange(CHUNK_TICKS + 50) % 300 < 150, 0.3, 0.0)
+    for k, value in enumerate(throttle):
+        now = float(k) * TICK_S
+        drive.tick(now, 0.0, PedalSample(float(value), 0.0, 0.0, now, k + 1))
+        pool.budget = 1
+        drive.prepare()
+        if k == CHUNK_TICKS - 1:  # the next chunk was ready before the first one was full
+            assert pool.made == 2 and drive._next_chunk is not None
+    record = np.concatenate(drive.record())
+    assert record.shape == (CHUNK_TICKS + 50, len(RECORD_FIELDS))
+    np.testing.assert_array_equal(record[:, RECORD_FIELDS.index("throttle")], throttle)
+    time_s = record[:, RECORD_FIELDS.index("time_s")]
+    np.testing.assert_allclose(np.diff(time_s), TICK_S, atol=1e-9)
+    chunks = drive.release()
+    assert [c.shape[0] for c in chunks] == [CHUNK_TICKS, CHUNK_TICKS] and drive.record() == []
+    pool.give(chunks)
+    DriveSim(_spec(), "normal", pool)
+    assert pool.made == 2 and pool.free == 1  # the next drive reuses an ended drive's chunk
+
+
 def test_the_timeline_keeps_the_newest_ticks_oldest_first() -> None:
     timeline = Timeline(ticks=4)
     assert timeline.rows().shape == (0, len(TIMELINE_FIELDS))
@@ -193,6 +233,11 @@ def test_late_ticks_are_explained() -> None:
     assert late_ticks(np.zeros((0, len(TIMELINE_FIELDS))), 0.0) == []
 
 
+def _minor_faults(pid: int | None) -> int:
+    with open(f"/proc/{pid}/stat") as stat:
+        return int(stat.read().rsplit(")", 1)[1].split()[7])
+
+
 def _wait(condition, timeout_s: float = 30.0) -> None:
     end = time.monotonic() + timeout_s
     while not condition():
@@ -217,9 +262,14 @@ def test_the_sim_host_runs_drives_in_its_own_process_without_web_code() -> None:
         assert listener.ready.wait(30.0)
         host.pedals.write(slot, 1, 0.4, 0.0, 42.0, time.perf_counter())
         _wait(lambda: any(t.echo_t_ms == 42.0 and t.throttle == 0.4 for t in listener.ticks))
-        while len(listener.ticks) < 30:  # keep the input fresh while ticks come
+        faults_before = _minor_faults(host.pid)
+        while len(listener.ticks) < 200:  # keep the input fresh while ticks come
             host.pedals.write(slot, 1, 0.4, 0.0, 42.0, time.perf_counter())
             time.sleep(0.05)
+        # ~150 ticks recorded ~80 KiB into memory made ready ahead: (nearly) no page faults,
+        # where a fresh buffer would fault a page in every ~8 ticks (~60 here, measured)
+        assert _minor_faults(host.pid) - faults_before < 20
+        assert "memory" in scheduling  # locked, or why not
         assert host.send("end", drive, True, "finished")
         assert listener.ended_event.wait(30.0)
         ended = listener.ended[drive]

@@ -118,6 +118,11 @@ def test_lateness_summary() -> None:
     assert LatenessStats(0.01).summary()["ticks"] == 0
     again = LatenessStats.of(0.01, stats.values(), 3, "normal").summary()
     assert again == {**stats.summary(), "skipped": 3, "scheduling": "normal"}
+    small = LatenessStats(0.01, capacity=3)  # grows past its made-ready buffer
+    for value in range(10):
+        small.add(value * 1e-4)
+    np.testing.assert_allclose(small.values(), np.arange(10) * 1e-4)
+    assert small.summary()["ticks"] == 10
 
 
 def test_display_jerk_of_a_ramp() -> None:
