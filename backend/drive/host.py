@@ -227,30 +227,27 @@ class SimHost:
                 return False
         return True
 
-    def info(self, timeout_s: float = 10.0) -> tuple[str, list[str]]:
-        """The sim host's scheduling and the modules it imported (for checks and tests)."""
+    def _ask(self, kind: str, timeout_s: float) -> list[Any]:
+        """Send a ``(kind, token)`` question and wait for the relay to hand over its answer."""
         token = next(self._ids)
         done, out = threading.Event(), []
         self._info[token] = (done, out)
         try:
-            if not self.send("info", token) or not done.wait(timeout_s):
+            if not self.send(kind, token) or not done.wait(timeout_s):
                 raise HostUnavailable("the simulation host did not answer")
-            return out[0], out[1]
+            return out
         finally:
             self._info.pop(token, None)
+
+    def info(self, timeout_s: float = 10.0) -> tuple[str, list[str]]:
+        """The sim host's scheduling and the modules it imported (for checks and tests)."""
+        scheduling, modules = self._ask("info", timeout_s)
+        return scheduling, modules
 
     def timeline(self, timeout_s: float = 10.0) -> np.ndarray:
         """The scheduler's record of its last ticks (rows of
         :data:`~backend.drive.realtime.TIMELINE_FIELDS`, oldest first)."""
-        token = next(self._ids)
-        done, out = threading.Event(), []
-        self._info[token] = (done, out)
-        try:
-            if not self.send("timeline", token) or not done.wait(timeout_s):
-                raise HostUnavailable("the simulation host did not answer")
-            return out[0]
-        finally:
-            self._info.pop(token, None)
+        return self._ask("timeline", timeout_s)[0]
 
     # ---- the relay thread ---------------------------------------------------------------
     def _relay_main(self) -> None:
