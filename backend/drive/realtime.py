@@ -736,6 +736,8 @@ class _Host:
                     time.sleep(max(deadline - time.perf_counter(), 0.0))
             if not self.running:
                 break
+            if not self.drives:  # the last one ended while waiting
+                continue
             woke = time.perf_counter()
             late = woke - deadline
             if late > MAX_BEHIND_S:
