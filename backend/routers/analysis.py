@@ -1,6 +1,6 @@
 """Results analysis of a session (admin): the paper's figures, the per-indicator table with the
 objective metrics beside the panel's scores, agreement, objective vs subjective with refitted
-transfer functions, exports; stored refits and predictions with them; the plotly.js asset.
+transfer functions, exports; stored refits and predictions with them.
 
 The statistics are computed by :mod:`backend.analysis` (agreement, correlations) and
 :mod:`backend.stats` (per-cell summaries) from one load of the session's scores and trials
@@ -13,13 +13,11 @@ import math
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-import plotly
 from fastapi import APIRouter, HTTPException, Query, status
-from fastapi.responses import FileResponse, Response
+from fastapi.responses import Response
 from pydantic import Field
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -30,7 +28,6 @@ from backend.errors import FieldError
 from backend.models import BatchRun, EvaluationSession, Evaluator, RatingRefit, Score, Trial
 from backend.routers.sessions import CSV_RESPONSE, Format, csv_response, load_session
 from backend.schemas import RequestModel
-from backend.settings import REPO_ROOT
 from backend.stats import CONFIDENCE, Cell, csv_text, summarize
 from backend.vehicles import VehicleSpec, session_variant_spec
 from sim_core.conditions import CATEGORIES, CONDITIONS, get_condition
@@ -45,19 +42,6 @@ from sim_core.ratings import (
 )
 
 router = APIRouter(prefix="/api", tags=["analysis"], dependencies=AdminOnly)
-assets_router = APIRouter(prefix="/api/assets", tags=["assets"])
-
-# plotly.js: the npm "basic" bundle (bar + scatter, 1.2 MB, installed by `make` from package.json)
-# when present, else the full 4.8 MB bundle inside the plotly Python package
-PLOTLY_BASIC_JS = REPO_ROOT / "node_modules" / "plotly.js-basic-dist-min" / "plotly-basic.min.js"
-PLOTLY_FULL_JS = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
-
-
-def plotly_js_path() -> Path:
-    """The plotly.js file the studio serves (the smaller basic bundle when installed)."""
-    return PLOTLY_BASIC_JS if PLOTLY_BASIC_JS.is_file() else PLOTLY_FULL_JS
-
-
 Source = Literal["drives", "headless"]
 SourceQuery = Annotated[
     Source, Query(description="objective metric from the recorded drives or a headless run")
@@ -781,16 +765,3 @@ def run_predictions(
             }
         )
     return {"run_id": run_id, "refits": refit, "results": out}
-
-
-# --- assets -------------------------------------------------------------------------------
-
-
-@assets_router.get("/plotly.min.js", include_in_schema=False)
-def plotly_js() -> FileResponse:
-    """plotly.js from a package installed on this machine (never a CDN)."""
-    return FileResponse(
-        plotly_js_path(),
-        media_type="text/javascript",
-        headers={"Cache-Control": "public, max-age=86400, immutable"},
-    )

@@ -298,7 +298,7 @@ def test_analysis_needs_the_admin_token_and_an_existing_session(client: TestClie
 
 
 def test_plotly_is_served_from_the_installed_package(client: TestClient) -> None:
-    from backend.routers.analysis import PLOTLY_BASIC_JS, PLOTLY_FULL_JS, plotly_js_path
+    from backend.assets import PLOTLY_BASIC_JS, PLOTLY_FULL_JS, plotly_js_path
 
     response = client.get("/api/assets/plotly.min.js")
     assert response.status_code == 200
