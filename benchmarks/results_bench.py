@@ -7,13 +7,24 @@ Measures, over ``--repeat`` runs (median and max reported):
 
 - ``statistics_ms``: ``GET /api/sessions/{id}/analysis`` (everything the page shows) and each
   separate statistics endpoint; target < 200 ms.
-- ``page_load_ms``: the results page in Chromium (through Playwright) from navigation to the
-  page shown with its on-screen figures drawn (``#main[data-ready=results]``): cold (fresh
-  browser context), warm (second visit: plotly.js from the HTTP cache) and hot (third visit:
-  Chromium also has plotly.js's compiled code cached); and to all eleven figures drawn (the
-  off-screen ones are drawn in the background). Target < 1 s.
+- ``page_load_ms``: the results page in Chromium (through Playwright) from the navigation
+  (``page.goto``) to the page shown with its on-screen charts drawn and painted (the page's
+  performance mark ``results-ready``, set with ``#main[data-ready=results]``): cold (fresh
+  browser context, empty caches), warm (second visit: plotly.js from the HTTP cache) and hot
+  (third visit: Chromium also has plotly.js's compiled code cached); and to every chart drawn
+  (mark ``results-drawn``: the eleven figures and the objective scatter; the off-screen ones
+  are drawn after the page is shown). Target < 1 s.
 
-Run: ``.venv/bin/python -m benchmarks.results_bench [--repeat 10] [--json]``. The script
+  The times are read from the page's own clock (``performance.timeOrigin`` + the mark) against
+  the wall clock at ``page.goto``. ``*_detected_ms`` is the older reading: when Playwright's
+  ``wait_for_selector`` returns, which polls at 0, 20, 50, 100, 100, 500, 500… ms intervals
+  after the load event and can only look between the page's tasks, so it lags the page by up
+  to half a second.
+- ``--mbps``/``--rtt-ms``: the same page loads with Chromium's network emulation (throughput,
+  round-trip latency) instead of bare loopback, where transfer size costs next to nothing.
+
+Run: ``.venv/bin/python -m benchmarks.results_bench [--repeat 10] [--json] [--mbps 50
+--rtt-ms 10]``. The script
 runs itself as one pytest item so the browser is the suite's own ``browser`` fixture (Debian's
 Chromium through Playwright, ``tests/conftest.py``); it asserts no times, it reports them.
 """
@@ -48,6 +59,8 @@ METRICS = ["peak_jerk_mps3", "response_delay_s", "accel_fluct_rms_mps2", "peak_p
 ENDPOINTS = ["analysis", "analysis/agreement", "analysis/figures", "analysis/indicators"]
 REPEAT_ENV = "RESULTS_BENCH_REPEAT"
 JSON_ENV = "RESULTS_BENCH_JSON"
+NETWORK_ENV = "RESULTS_BENCH_NETWORK"
+MARK = "performance.timeOrigin + performance.getEntriesByName('{}')[0].startTime"
 
 
 @dataclass
@@ -135,32 +148,58 @@ def time_endpoints(live: Served, session_id: int, repeat: int) -> dict[str, Any]
     return out
 
 
-def time_page(browser: Any, live: Served, session_id: int, repeat: int) -> dict[str, Any]:
-    """Results page load in Chromium (ms): cold (fresh context) and warm (plotly.js cached)."""
+def _emulate_network(context: Any, page: Any, network: tuple[float, float] | None) -> None:
+    """Chromium's network emulation on ``page``: (megabit/s, round trip ms), or none."""
+    if network is None:
+        return
+    mbps, rtt_ms = network
+    cdp = context.new_cdp_session(page)
+    cdp.send("Network.enable")
+    rate = mbps * 1e6 / 8  # bytes/s
+    cdp.send(
+        "Network.emulateNetworkConditions",
+        {"offline": False, "latency": rtt_ms, "downloadThroughput": rate, "uploadThroughput": rate},
+    )
+
+
+def time_page(
+    browser: Any,
+    live: Served,
+    session_id: int,
+    repeat: int,
+    network: tuple[float, float] | None = None,
+) -> dict[str, Any]:
+    """Results page load in Chromium (ms): cold (fresh context), warm (plotly.js cached) and
+    hot (its compiled code cached too)."""
     url = f"{live.base_url}/admin#/sessions/{session_id}/results"
-    cold, warm, hot, rendered, everything = [], [], [], [], []
+    kinds = ("cold", "warm", "hot")
+    ready: dict[str, list[float]] = {k: [] for k in kinds}
+    detected: dict[str, list[float]] = {k: [] for k in kinds}
+    rendered, everything = [], []
     phases: list[dict[str, float]] = []
     for _ in range(repeat):
         context = browser.new_context(viewport={"width": 1400, "height": 1000})
         context.add_init_script(f"sessionStorage.setItem('studio.adminToken', '{TOKEN}')")
         page = context.new_page()
-        for samples in (cold, warm, hot):
+        _emulate_network(context, page, network)
+        for kind in kinds:
+            start_epoch_ms = time.time() * 1e3
             start = time.perf_counter()
             page.goto(url)
             page.wait_for_selector("#main[data-ready=results]", timeout=30_000)
-            samples.append((time.perf_counter() - start) * 1e3)
+            detected[kind].append((time.perf_counter() - start) * 1e3)
+            ready[kind].append(page.evaluate(MARK.format("results-ready")) - start_epoch_ms)
             rendered.append(float(page.get_attribute("#main", "data-rendered-ms") or 0))
             phases.append(json.loads(page.get_attribute("#main", "data-timings") or "{}"))
-            page.wait_for_selector(".figures[data-drawn=all]", timeout=30_000)
-            everything.append((time.perf_counter() - start) * 1e3)
+            page.wait_for_selector(".figures[data-drawn=all]", state="attached", timeout=30_000)
+            everything.append(page.evaluate(MARK.format("results-drawn")) - start_epoch_ms)
             page.goto("about:blank")
         context.close()
     return {
-        "cold_ms": _summary(cold),
-        "warm_ms": _summary(warm),
-        "hot_ms": _summary(hot),
+        **{f"{k}_ms": _summary(ready[k]) for k in kinds},
         "in_page_fetch_and_draw_ms": _summary(rendered),
-        "all_figures_drawn_ms": _summary(everything),
+        "all_charts_drawn_ms": _summary(everything),
+        **{f"{k}_detected_ms": _summary(detected[k]) for k in kinds},
         "phases_median_ms": {key: statistics.median(p[key] for p in phases) for key in phases[0]},
     }
 
@@ -172,31 +211,32 @@ def _print(report: dict[str, Any]) -> None:
             f"  GET .../{endpoint:<22} median {row['median']:7.1f} ms  max {row['max']:7.1f} ms"
             f"  ({row['bytes']} bytes)"
         )
-    page = report["page_load_ms"]
-    for key in (
-        "cold_ms",
-        "warm_ms",
-        "hot_ms",
-        "in_page_fetch_and_draw_ms",
-        "all_figures_drawn_ms",
-    ):
-        print(
-            f"  results page {key:<26} median {page[key]['median']:7.1f} ms"
-            f"  max {page[key]['max']:7.1f} ms"
-        )
-    print(f"  in-page phases (median ms): {page['phases_median_ms']}")
+    for name, page in report["page_load_ms"].items():
+        print(f"  results page, {name}:")
+        for key, row in page.items():
+            if key != "phases_median_ms":
+                print(f"    {key:<26} median {row['median']:7.1f} ms  max {row['max']:7.1f} ms")
+        print(f"    in-page phases (median ms): {page['phases_median_ms']}")
     print("  targets: statistics < 200 ms, page < 1000 ms")
 
 
 def test_results_benchmark(browser: Any, tmp_path: Path) -> None:
     """The benchmark as one pytest item (run by :func:`main`; not collected by the suite)."""
     repeat = int(os.environ.get(REPEAT_ENV, "10"))
+    network = json.loads(os.environ.get(NETWORK_ENV, "null"))
     with studio_process(tmp_path) as live:
         session_id = seed_complete_session(live)
+        statistics_ms = time_endpoints(live, session_id, repeat)
+        loads = max(1, repeat // 2)
+        pages = {"loopback": time_page(browser, live, session_id, loads)}
+        if network is not None:
+            mbps, rtt_ms = network
+            name = f"{mbps:g} Mbit/s, {rtt_ms:g} ms round trip"
+            pages[name] = time_page(browser, live, session_id, loads, (mbps, rtt_ms))
         report = {
             "session": {"variants": 2, "conditions": 37, "evaluators": 8, "scores": 2016},
-            "statistics_ms": time_endpoints(live, session_id, repeat),
-            "page_load_ms": time_page(browser, live, session_id, max(1, repeat // 2)),
+            "statistics_ms": statistics_ms,
+            "page_load_ms": pages,
             "targets": {"statistics_ms": 200, "page_load_ms": 1000},
         }
     if os.environ.get(JSON_ENV) == "1":
@@ -210,9 +250,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=10)
     parser.add_argument("--json", action="store_true", help="machine-readable output")
+    parser.add_argument("--mbps", type=float, help="also load the page at this throughput")
+    parser.add_argument("--rtt-ms", type=float, default=10.0, help="round trip with --mbps")
     args = parser.parse_args()
+    if args.mbps is not None and (args.mbps <= 0 or args.rtt_ms < 0):
+        parser.error("--mbps must be > 0 and --rtt-ms >= 0")
     os.environ[REPEAT_ENV] = str(args.repeat)
     os.environ[JSON_ENV] = "1" if args.json else "0"
+    network = None if args.mbps is None else [args.mbps, args.rtt_ms]
+    os.environ[NETWORK_ENV] = json.dumps(network)
     item = f"{Path(__file__).resolve()}::test_results_benchmark"
     sys.exit(pytest.main(["-q", "-s", "-p", "tests.conftest", "-p", "no:cacheprovider", item]))
 

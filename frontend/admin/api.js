@@ -24,14 +24,25 @@ export class ApiError extends Error {
   }
 }
 
+/** The response of `GET path` if admin.html already requested it while the page loaded
+ * (window.studioPrefetch); taken once, so later calls fetch fresh data. */
+function prefetched(path) {
+  const early = window.studioPrefetch;
+  if (!early || early.path !== path) return null;
+  window.studioPrefetch = null;
+  return early.response;
+}
+
 async function request(path, { method = "GET", body } = {}) {
   const headers = { Authorization: `Bearer ${token() || ""}` };
   if (body !== undefined) headers["Content-Type"] = "application/json";
-  const response = await fetch(path, {
-    method,
-    headers,
-    body: body === undefined ? undefined : JSON.stringify(body),
-  });
+  const early = method === "GET" ? prefetched(path) : null;
+  const response = await (early ||
+    fetch(path, {
+      method,
+      headers,
+      body: body === undefined ? undefined : JSON.stringify(body),
+    }));
   if (!response.ok) {
     let data = {};
     try {

@@ -11,35 +11,49 @@ function onScreen(el) {
   return box.top < window.innerHeight && box.bottom > 0;
 }
 
+/** Resolves once the browser has painted what is in the DOM now (the task after the next
+ * animation frame); in a hidden tab, which paints nothing, after a plain task. */
+export function painted() {
+  return new Promise((resolve) => {
+    if (document.visibilityState === "hidden") setTimeout(resolve, 0);
+    else requestAnimationFrame(() => setTimeout(resolve, 0));
+  });
+}
+
 /**
- * Draw every paper figure of `figures` into `container`. With `progressive`, the figures on
- * screen are drawn first (the promise resolves then) and the rest one after another in the
- * background; `container.dataset.drawn` becomes "all" when every figure is drawn.
+ * One chart slot per paper figure of `figures`, appended to `container`: `{ el, draw }`,
+ * `draw()` draws the figure into `el` (a plotly promise).
  */
-export async function renderFigures(container, figures, options = {}, { progressive = false } = {}) {
-  const pending = new Map();
+export function figureSlots(container, figures, options = {}) {
   const height = options.height || 380;
-  for (const figure of figures.figures) {
+  return figures.figures.map((figure) => {
     const el = h("div", { class: "plot figure", id: `fig-${figure.number}`, style: `min-height:${height}px`, dataset: { figure: figure.number } });
     container.append(el);
-    pending.set(el, figure);
+    return { el, draw: () => paperFigure(el, figure, { confidence: figures.confidence, reference: figures.reference_score, height, ...options }) };
+  });
+}
+
+/** Draw every paper figure of `figures` into `container`, then mark it `data-drawn="all"`. */
+export async function renderFigures(container, figures, options = {}) {
+  for (const slot of figureSlots(container, figures, options)) await slot.draw();
+  container.dataset.drawn = "all";
+}
+
+/** The charts of `slots` ({ el, draw }) with an element on screen, and the others. */
+export function splitOnScreen(slots) {
+  const first = slots.filter((s) => onScreen(s.el));
+  return [first, slots.filter((s) => !first.includes(s))];
+}
+
+/** Draw `slots` one per task (each after a paint, so the page stays responsive); false if
+ * `cancelled()` or a chart's element left the page before all were drawn. */
+export async function drawInBackground(slots, cancelled = () => false) {
+  for (const slot of slots) {
+    await painted();
+    if (cancelled() || !slot.el.isConnected) return false;
+    await slot.draw();
   }
-  const draw = (el) => {
-    const figure = pending.get(el);
-    pending.delete(el);
-    return paperFigure(el, figure, { confidence: figures.confidence, reference: figures.reference_score, height, ...options });
-  };
-  const first = progressive ? [...pending.keys()].filter(onScreen) : [...pending.keys()];
-  await Promise.all(first.map(draw));
-  const rest = () => {
-    const next = pending.keys().next();
-    if (next.done) {
-      container.dataset.drawn = "all";
-      return;
-    }
-    draw(next.value).then(() => setTimeout(rest, 0));
-  };
-  rest();
+  return true;
 }
 
 function objectiveCell(objective) {
@@ -213,11 +227,11 @@ function objectiveSection(sessionId, initial) {
     const withPoints = data.terms.find((t) => t.points.length);
     picker.value = keep || (withPoints ? withPoints.key : data.terms[0]?.key || "");
     renderList();
-    return draw();
   };
   const load = async (keep) => {
     data = await api(`/api/sessions/${sessionId}/analysis/objective?source=${source.value}`);
     fill(keep);
+    await draw();
   };
   source.addEventListener("change", () => load(picker.value).catch((e) => message.append(errorBox(e))));
   picker.addEventListener("change", draw);
@@ -231,7 +245,8 @@ function objectiveSection(sessionId, initial) {
     message,
     list,
   );
-  return { section, draw: () => fill() };
+  fill();
+  return { section, chart, draw };
 }
 
 function exportSection(sessionId) {
@@ -256,14 +271,29 @@ function exportSection(sessionId) {
   );
 }
 
-/** The results page of session `id`. */
+function detailSections(id, analysis, objective) {
+  return [
+    h("section", { class: "card" }, h("h2", {}, "Per indicator"), h("div", { class: "scroll" }, indicatorTable(analysis.indicators))),
+    agreementSection(id, analysis),
+    objective.section,
+    exportSection(id),
+  ];
+}
+
+/**
+ * The results page of session `id`. What is on screen first: the header and the paper
+ * figures in view are drawn, then `#main[data-ready=results]` (performance mark
+ * `results-ready`) once painted. Then the sections below the figures are built and the other
+ * charts drawn one per task; `.figures[data-drawn=all]` (mark `results-drawn`) when every
+ * chart is. Returns a cleanup that stops the background work when the page is left.
+ */
 export async function resultsPage(main, id) {
   const started = performance.now();
   const analysis = await api(`/api/sessions/${id}/analysis`);
   const fetched = performance.now();
   const complete = analysis.indicators.every((r) => r.complete);
   const figures = h("div", { class: "figures" });
-  const objective = objectiveSection(id, analysis.objective);
+  const details = h("div", { id: "details" });
   main.replaceChildren(
     h(
       "section",
@@ -282,29 +312,54 @@ export async function resultsPage(main, id) {
       h("p", { class: "muted", id: "paper-note" }, analysis.figures.paper_panel.note, analysis.figures.paper_panel.names.length ? `: ${analysis.figures.paper_panel.names.join(", ")}` : ""),
     ),
     h("section", { class: "card", id: "figures" }, h("h2", {}, "Panel means (paper Figs. 11–21)"), figures),
-    h("section", { class: "card" }, h("h2", {}, "Per indicator"), h("div", { class: "scroll" }, indicatorTable(analysis.indicators))),
-    agreementSection(id, analysis),
-    objective.section,
-    exportSection(id),
+    details,
   );
+  const slots = figureSlots(figures, analysis.figures);
+  let objective = null;
+  const buildDetails = () => {
+    objective = objectiveSection(id, analysis.objective);
+    details.replaceChildren(...detailSections(id, analysis, objective));
+    slots.push({ el: objective.chart, draw: objective.draw });
+  };
+  // the sections below the figures only count for the first view if they reach into it
+  if (details.getBoundingClientRect().top < window.innerHeight) buildDetails();
   const built = performance.now();
   let plotlyReady = built;
+  let rest = null;
   try {
     await plotly();
     plotlyReady = performance.now();
-    await renderFigures(figures, analysis.figures, {}, { progressive: true });
-    await objective.draw();
+    const [first] = splitOnScreen(slots);
+    for (const slot of first) await slot.draw();
+    await painted();
+    rest = { first };
   } catch (error) {
     figures.append(errorBox(error));
   }
-  const done = performance.now();
-  main.dataset.renderedMs = String(Math.round(done - started));
+  const ready = performance.now();
+  performance.mark("results-ready");
+  main.dataset.renderedMs = String(Math.round(ready - started));
   main.dataset.timings = JSON.stringify({
     navigation_to_script_ms: Math.round(started),
     fetch_ms: Math.round(fetched - started),
     build_ms: Math.round(built - fetched),
     plotly_wait_ms: Math.round(plotlyReady - built),
-    draw_ms: Math.round(done - plotlyReady),
+    draw_and_paint_ms: Math.round(ready - plotlyReady),
+    charts_on_screen: rest ? rest.first.length : 0,
   });
   main.dataset.ready = "results";
+  if (!objective) buildDetails();
+  if (!rest) return null;
+  let cancelled = false;
+  const others = slots.filter((s) => !rest.first.includes(s));
+  drawInBackground(others, () => cancelled)
+    .then((all) => {
+      if (!all) return;
+      performance.mark("results-drawn");
+      figures.dataset.drawn = "all";
+    })
+    .catch((error) => figures.append(errorBox(error)));
+  return () => {
+    cancelled = true;
+  };
 }

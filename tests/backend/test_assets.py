@@ -1,5 +1,5 @@
 """plotly.js under a versioned, immutable URL; gzip for the API, pages and static files but
-not for websockets or the viewer proxy."""
+not for websockets or the viewer proxy; the dashboard's module preloads cover its imports."""
 
 from __future__ import annotations
 
@@ -135,3 +135,21 @@ def test_the_gzip_encoding_of_an_asset_is_computed_once(tmp_path: Path) -> None:
     assert assets.cached_asset(file) is None
     changed = assets.load_asset(file)
     assert changed.body == file.read_bytes() and changed.version != asset.version
+
+
+def _imports(module: Path, seen: set[str]) -> set[str]:
+    for name in re.findall(r'^import .* from "\./([\w-]+\.js)";$', module.read_text(), re.M):
+        if name not in seen:
+            seen.add(name)
+            _imports(module.parent / name, seen)
+    return seen
+
+
+def test_admin_page_preloads_every_module_it_imports() -> None:
+    html = (FRONTEND / "admin.html").read_text(encoding="utf-8")
+    preloaded = set(
+        re.findall(r'<link rel="modulepreload" href="/static/admin/([\w-]+\.js)"', html)
+    )
+    graph = _imports(FRONTEND / "admin" / "app.js", {"app.js"})
+    assert len(graph) >= 9
+    assert preloaded == graph
