@@ -42,6 +42,7 @@ from sim_core.ratings import (
 )
 
 router = APIRouter(prefix="/api", tags=["analysis"], dependencies=AdminOnly)
+
 Source = Literal["drives", "headless"]
 SourceQuery = Annotated[
     Source, Query(description="objective metric from the recorded drives or a headless run")
@@ -346,10 +347,13 @@ def _curve(transfer: TransferFunction, xs: Sequence[float]) -> dict[str, list[fl
     return {"x": grid.tolist(), "y": transfer(grid).tolist()}
 
 
-def _refit_out(refit: RatingRefit) -> dict[str, Any]:
+def _refit_out(refit: RatingRefit, session_name: str | None) -> dict[str, Any]:
+    """A stored refit as the API shows it; ``session_name`` of the panel it was fitted to
+    (None once that session is deleted: the refit stays usable)."""
     return {
         "id": refit.id,
         "session_id": refit.session_id,
+        "session_name": session_name,
         "key": refit.key,
         "source": refit.source,
         "transfer": refit.transfer,
@@ -432,7 +436,7 @@ def objective(
                 "spearman": asdict(corr),
                 "transfer": transfer.model_dump(),
                 "curve": _curve(transfer, xs) if xs else None,
-                "refit": _refit_out(refit) if refit else None,
+                "refit": _refit_out(refit, panel.session.name) if refit else None,
                 "refit_curve": (
                     _curve(TransferFunction(**refit.transfer), xs) if refit and xs else None
                 ),
@@ -645,9 +649,14 @@ def _refit_or_404(db: Session, refit_id: int) -> RatingRefit:
     return refit
 
 
-def model_with_refits(db: Session, refit_ids: Sequence[int], field_name: str) -> RatingModel:
-    """The packaged rating model with the stored refits ``refit_ids`` put in (one per term)."""
-    model = load_transfer_functions()
+def model_with_refits(
+    db: Session, refit_ids: Sequence[int], field_name: str
+) -> tuple[RatingModel, list[dict[str, Any]]]:
+    """The packaged rating model with the stored refits ``refit_ids`` put in (one per term),
+    and per refit the transfer function it replaced and the one it put in (``transfers``)."""
+    packaged = load_transfer_functions()
+    model = packaged
+    transfers = []
     seen: dict[str, int] = {}
     for index, refit_id in enumerate(refit_ids):
         refit = db.get(RatingRefit, refit_id)
@@ -659,8 +668,26 @@ def model_with_refits(db: Session, refit_ids: Sequence[int], field_name: str) ->
                 f"refit {seen[refit.key]} is for the same term {refit.key}",
             )
         seen[refit.key] = refit_id
+        category, indicator, metric = refit.key.split(".", 2)
+        rating = packaged.get(f"{category}.{indicator}")
+        old = next((t for t in rating.terms if t.metric == metric), None) if rating else None
+        if old is None:
+            raise FieldError(
+                f"{field_name}[{index}]",
+                f"refit {refit_id} is for {refit.key}, a term the rating model no longer has",
+            )
         model = replace_transfer(model, refit.key, TransferFunction(**refit.transfer))
-    return model
+        transfers.append(
+            {
+                "refit": _refit_out(refit, _session_name(db, refit)),
+                "category": category,
+                "indicator": indicator,
+                "metric": metric,
+                "packaged": old.model_dump(),
+                "refitted": refit.transfer,
+            }
+        )
+    return model, transfers
 
 
 @router.post("/sessions/{session_id}/analysis/refits", status_code=status.HTTP_201_CREATED)
@@ -696,19 +723,32 @@ def create_refit(session_id: int, body: RefitCreate, db: DbSession) -> dict[str,
     )
     db.add(refit)
     db.commit()
-    return _refit_out(refit)
+    return _refit_out(refit, panel.session.name)
+
+
+def _session_name(db: Session, refit: RatingRefit) -> str | None:
+    if refit.session_id is None:
+        return None
+    session = db.get(EvaluationSession, refit.session_id)
+    return session.name if session is not None else None
 
 
 @router.get("/refits")
 def list_refits(db: DbSession) -> list[dict[str, Any]]:
-    """Every stored refit, newest first."""
-    return [_refit_out(r) for r in db.scalars(select(RatingRefit).order_by(RatingRefit.id.desc()))]
+    """Every stored refit, newest first, with the name of the session it was fitted to."""
+    rows = db.execute(
+        select(RatingRefit, EvaluationSession.name)
+        .outerjoin(EvaluationSession, RatingRefit.session_id == EvaluationSession.id)
+        .order_by(RatingRefit.id.desc())
+    )
+    return [_refit_out(refit, name) for refit, name in rows]
 
 
 @router.get("/refits/{refit_id}")
 def get_refit(refit_id: int, db: DbSession) -> dict[str, Any]:
     """One stored refit."""
-    return _refit_out(_refit_or_404(db, refit_id))
+    refit = _refit_or_404(db, refit_id)
+    return _refit_out(refit, _session_name(db, refit))
 
 
 @router.delete("/refits/{refit_id}", status_code=status.HTTP_204_NO_CONTENT)
@@ -721,7 +761,7 @@ def delete_refit(refit_id: int, db: DbSession) -> None:
 @router.post("/predictions")
 def predictions(body: PredictRequest, db: DbSession) -> dict[str, Any]:
     """Predicted 1–7 scores of one condition's objective metrics: with the packaged transfer
-    functions and with the given stored refits in their place."""
+    functions and with the given stored refits in their place (``transfers``: which)."""
     try:
         condition = get_condition(body.condition)
     except KeyError as exc:
@@ -729,10 +769,11 @@ def predictions(body: PredictRequest, db: DbSession) -> dict[str, Any]:
     for metric in body.metrics:
         if metric not in METRICS:
             raise FieldError(f"metrics.{metric}", f"unknown metric; allowed: {', '.join(METRICS)}")
-    refitted = model_with_refits(db, body.refits, "refits")
+    refitted, transfers = model_with_refits(db, body.refits, "refits")
     return {
         "condition": condition.id,
         "refits": body.refits,
+        "transfers": transfers,
         "packaged": predict_scores(condition, body.metrics),
         "refitted": predict_scores(condition, body.metrics, refitted),
     }
@@ -745,13 +786,14 @@ def run_predictions(
     refit: Annotated[list[int], Query(description="stored refit ids to apply")] = [],  # noqa: B006
 ) -> dict[str, Any]:
     """A done headless run's predicted scores re-computed with stored refits, per condition,
-    beside the packaged model's."""
+    beside the packaged model's; ``transfers`` lists each refit's transfer function and the
+    packaged one it replaced."""
     run = db.get(BatchRun, run_id)
     if run is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no run {run_id}")
     if run.status != "done" or not run.results:
         raise HTTPException(status.HTTP_409_CONFLICT, f"run {run_id} is {run.status}, not done")
-    refitted = model_with_refits(db, refit, "refit")
+    refitted, transfers = model_with_refits(db, refit, "refit")
     out = []
     for entry in run.results.get("results", []):
         condition = get_condition(entry["condition"])
@@ -764,4 +806,4 @@ def run_predictions(
                 "refitted": predict_scores(condition, metrics, refitted),
             }
         )
-    return {"run_id": run_id, "refits": refit, "results": out}
+    return {"run_id": run_id, "refits": refit, "transfers": transfers, "results": out}

@@ -308,3 +308,84 @@ def test_plotly_is_served_from_the_installed_package(client: TestClient) -> None
     served = plotly_js_path()
     assert served == (PLOTLY_BASIC_JS if PLOTLY_BASIC_JS.is_file() else PLOTLY_FULL_JS)
     assert len(response.content) == served.stat().st_size
+
+
+def test_refit_list_and_run_predictions_name_session_and_transfer_functions(
+    client: TestClient, seeded
+) -> None:
+    session, _ = seeded
+    sid = session.session_id
+    factory = client.app.state.session_factory  # type: ignore[attr-defined]
+    jerk, delay = "acceleration.jerk.peak_jerk_mps3", "acceleration.response.response_delay_s"
+    first = client.post(f"/api/sessions/{sid}/analysis/refits", json={"key": jerk}, headers=ADMIN)
+    second = client.post(
+        f"/api/sessions/{sid}/analysis/refits",
+        json={"key": delay, "source": "headless"},
+        headers=ADMIN,
+    )
+    assert first.status_code == 201 and second.status_code == 201, second.text
+    assert first.json()["session_name"] == "Seeded panel"
+    listed = client.get("/api/refits", headers=ADMIN).json()
+    assert [r["id"] for r in listed] == [second.json()["id"], first.json()["id"]]  # newest first
+    assert [(r["key"], r["source"], r["session_id"]) for r in listed] == [
+        (delay, "headless", sid),
+        (jerk, "drives", sid),
+    ]
+    assert all(r["session_name"] == "Seeded panel" and r["created_at"] for r in listed)
+
+    conditions = ["accel_sudden_50_at_60", "start_30"]
+    run_id = seed.seed_headless_run(
+        factory, "fcv_midsize", {}, 0, conditions, ["peak_jerk_mps3", "response_delay_s"]
+    )
+    ids = [first.json()["id"], second.json()["id"]]
+    query = "&".join(f"refit={i}" for i in ids)
+    body = client.get(f"/api/runs/{run_id}/predictions?{query}", headers=ADMIN).json()
+    assert body["refits"] == ids
+    packaged_model = load_transfer_functions()
+    model = packaged_model
+    for entry, refit in zip(body["transfers"], (first.json(), second.json()), strict=True):
+        category, indicator, metric = refit["key"].split(".")
+        packaged = next(
+            t for t in packaged_model[f"{category}.{indicator}"].terms if t.metric == metric
+        )
+        assert (entry["category"], entry["indicator"], entry["metric"]) == (
+            category,
+            indicator,
+            metric,
+        )
+        assert entry["refit"]["id"] == refit["id"]
+        assert entry["refit"]["session_name"] == "Seeded panel"
+        assert TransferFunction(**entry["packaged"]) == packaged
+        assert entry["refitted"] == refit["transfer"] and entry["refitted"] != entry["packaged"]
+        model = replace_transfer(model, refit["key"], TransferFunction(**refit["transfer"]))
+    for row in body["results"]:
+        condition = CONDITIONS[row["condition"]]
+        metrics = {m: seed.headless_metric(0, condition.id) for m in ("peak_jerk_mps3",)}
+        metrics["response_delay_s"] = metrics["peak_jerk_mps3"]
+        assert row["packaged"] == predict_scores(condition, metrics)
+        assert row["refitted"] == predict_scores(condition, metrics, model)
+    sudden = next(r for r in body["results"] if r["condition"] == "accel_sudden_50_at_60")
+    assert sudden["refitted"] != sudden["packaged"]  # the refits change acceleration scores
+    start = next(r for r in body["results"] if r["condition"] == "start_30")
+    assert start["refitted"] == start["packaged"]  # and no starting indicator
+
+    no_refit = client.get(f"/api/runs/{run_id}/predictions", headers=ADMIN).json()
+    assert no_refit["transfers"] == [] and all(
+        r["refitted"] == r["packaged"] for r in no_refit["results"]
+    )
+    unknown = client.get(f"/api/runs/{run_id}/predictions?refit={ids[0]}&refit=999", headers=ADMIN)
+    assert unknown.status_code == 422 and unknown.json()["errors"][0]["field"] == "refit[1]"
+    assert client.get("/api/runs/999/predictions", headers=ADMIN).status_code == 404
+    evaluator = {"Authorization": f"Bearer {session.tokens[0]}"}
+    assert client.get(f"/api/runs/{run_id}/predictions", headers=evaluator).status_code == 403
+
+    # deleting the session keeps its refits usable, without the session
+    assert client.delete(f"/api/sessions/{sid}", headers=ADMIN).status_code == 204
+    orphaned = client.get("/api/refits", headers=ADMIN).json()
+    assert [(r["id"], r["session_id"], r["session_name"]) for r in orphaned] == [
+        (ids[1], None, None),
+        (ids[0], None, None),
+    ]
+    again = client.get(f"/api/runs/{run_id}/predictions?{query}", headers=ADMIN).json()
+    assert again["results"] == body["results"]
+    assert client.get(f"/api/refits/{ids[0]}", headers=ADMIN).json()["session_name"] is None
