@@ -22,8 +22,18 @@ function render(data) {
       "tr",
       { dataset: { evaluator: e.id } },
       h("th", {}, e.name),
-      states.map((s, j) => h("td", { class: `state ${s}`, title: `${e.name} · ${data.columns[j].label} ${data.columns[j].condition}: ${s}` }, SYMBOL[s])),
-      h("td", { class: "num" }, `${done}/${states.length}`),
+      states.map((s, j) =>
+        h(
+          "td",
+          {
+            class: `state ${s}`,
+            title: `${e.name} · ${data.columns[j].label} ${data.columns[j].condition}: ${s}`,
+            dataset: { state: s, variant: data.columns[j].session_variant_id, condition: data.columns[j].condition },
+          },
+          SYMBOL[s],
+        ),
+      ),
+      h("td", { class: "num done" }, `${done}/${states.length}`),
     );
   });
   return h("table", { class: "progress-matrix", id: "progress" }, h("thead", {}, header), h("tbody", {}, rows));
@@ -34,7 +44,7 @@ export async function progressPage(main, id) {
   const session = await api(`/api/sessions/${id}`);
   const holder = h("div", { class: "scroll" });
   const stamp = h("span", { class: "muted", id: "progress-updated" });
-  const summary = h("span");
+  const summary = h("span", { id: "progress-summary" });
   const legend = Object.entries(SYMBOL).map(([s, sym]) => h("span", { class: `state ${s} legend` }, `${sym} ${s}`));
   main.replaceChildren(
     h(

@@ -196,7 +196,7 @@ function objectiveSection(sessionId, initial) {
     message.replaceChildren();
     try {
       const stored = await api(`/api/sessions/${sessionId}/analysis/refits`, { method: "POST", body: { key, source: data.source } });
-      message.append(h("p", { class: "ok" }, `Stored refit #${stored.id} of ${key} (n = ${stored.points}, RMSE ${fmt(stored.rmse, 3)}); use it for predictions with POST /api/predictions {"refits": [${stored.id}]}.`));
+      message.append(h("p", { class: "ok" }, `Stored refit #${stored.id} of ${key} (n = ${stored.points}, RMSE ${fmt(stored.rmse, 3)}); predict with it on the Vehicle variants page (headless matrix run) or with POST /api/predictions {"refits": [${stored.id}]}.`));
       await load(key);
     } catch (error) {
       message.append(errorBox(error));

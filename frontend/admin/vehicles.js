@@ -1,5 +1,6 @@
 // Vehicle variants: presets and variants, a variant form over the preset's parameter tree
-// (units, ranges, the API's 422 errors inline), side-by-side compare, headless matrix runs.
+// (units, ranges, the API's 422 errors inline), side-by-side compare, headless matrix runs
+// with their predicted scores, also with stored panel refits of the transfer functions.
 
 import { api, ApiError } from "./api.js";
 import { clear, errorBox, fmt, h, table } from "./dom.js";
@@ -145,7 +146,7 @@ function compareSection(vehicles) {
   const a = pick("compare-a");
   const b = pick("compare-b");
   if (vehicles.length > 1) b.selectedIndex = vehicles.length - 1;
-  const only = h("input", { type: "checkbox", checked: true });
+  const only = h("input", { type: "checkbox", checked: true, id: "compare-only" });
   const out = h("div", { class: "scroll" });
   const run = async () => {
     try {
@@ -157,7 +158,7 @@ function compareSection(vehicles) {
       out.replaceChildren(
         table(
           ["Parameter", left.name, right.name, "Unit"],
-          rows.map((r) => h("tr", { class: r.a !== r.b ? "differs" : "", dataset: { path: r.path } }, h("td", {}, h("code", {}, r.path)), h("td", { class: "num" }, r.a), h("td", { class: "num" }, r.b), h("td", {}, r.unit))),
+          rows.map((r) => h("tr", { class: r.a !== r.b ? "differs" : "", dataset: { path: r.path } }, h("td", {}, h("code", {}, r.path)), h("td", { class: "num a" }, r.a), h("td", { class: "num b" }, r.b), h("td", {}, r.unit))),
           { id: "compare", class: "data" },
         ),
         rows.length ? "" : h("p", {}, "No differences."),
@@ -170,7 +171,7 @@ function compareSection(vehicles) {
     "section",
     { class: "card" },
     h("h2", {}, "Compare two vehicles"),
-    h("p", {}, a, " vs ", b, " ", h("label", {}, only, " differences only"), " ", h("button", { type: "button", onclick: run }, "Compare")),
+    h("p", {}, a, " vs ", b, " ", h("label", {}, only, " differences only"), " ", h("button", { type: "button", id: "compare-run", onclick: run }, "Compare")),
     out,
   );
 }
@@ -178,7 +179,7 @@ function compareSection(vehicles) {
 function runResults(run) {
   const results = run.results?.results || [];
   return table(
-    ["Condition", "Metrics", "Predicted scores (1–7)"],
+    ["Condition", "Metrics", "Predicted scores (1–7), packaged transfer functions"],
     results.map((r) =>
       h(
         "tr",
@@ -189,13 +190,136 @@ function runResults(run) {
           { class: "small" },
           Object.entries(r.metrics)
             .filter(([, v]) => typeof v === "number")
-            .map(([k, v]) => h("div", {}, h("code", {}, k), ` ${fmt(v, 3)}`)),
+            .map(([k, v]) => h("div", { class: "metric", dataset: { metric: k } }, h("code", {}, k), " ", h("span", { class: "value" }, fmt(v, 3)))),
         ),
-        h("td", {}, Object.entries(r.predicted_scores).map(([k, v]) => h("div", {}, `${k}: ${fmt(v, 1)}`))),
+        h("td", {}, Object.entries(r.predicted_scores).map(([k, v]) => h("div", { class: "predicted", dataset: { indicator: k } }, `${k}: `, h("span", { class: "value" }, fmt(v, 1))))),
       ),
     ),
     { id: "run-results", class: "data" },
   );
+}
+
+/** "2025-03-01 14:05 UTC" of an ISO timestamp. */
+function when(iso) {
+  return iso ? `${iso.replace("T", " ").slice(0, 16)} UTC` : "–";
+}
+
+/** A transfer function (sim_core.ratings.TransferFunction as JSON) in one line. */
+function transferText(t) {
+  const shape =
+    t.kind === "logistic"
+      ? `logistic, score 4 at ${fmt(t.midpoint, 3)}, scale ${fmt(t.scale, 3)}`
+      : `piecewise linear ${t.points.map(([x, y]) => `(${fmt(x, 3)} → ${fmt(y, 2)})`).join(" ")}`;
+  return `${shape}; ${t.better} ${t.metric} is better`;
+}
+
+function refitLabel(refit) {
+  const session = refit.session_name ? `session “${refit.session_name}”` : "a deleted session";
+  const source = refit.source === "drives" ? "recorded drives" : "headless runs";
+  return `#${refit.id} ${refit.key} — ${session}, ${when(refit.created_at)}, ${source}, n = ${refit.points}, RMSE ${fmt(refit.rmse, 3)}`;
+}
+
+/** The transfer functions behind a prediction: each refit and the packaged one it replaces. */
+function transfersList(transfers) {
+  return h(
+    "ul",
+    { id: "refit-transfers" },
+    transfers.map((t) =>
+      h(
+        "li",
+        { dataset: { refit: t.refit.id, key: t.refit.key } },
+        h("strong", {}, `${t.category} · ${t.indicator} · `, h("code", {}, t.metric)),
+        ": refit ",
+        refitLabel(t.refit),
+        h("div", { class: "small" }, "refitted: ", h("span", { class: "transfer-refitted" }, transferText(t.refitted))),
+        h("div", { class: "small muted" }, "packaged (replaced): ", h("span", { class: "transfer-packaged" }, transferText(t.packaged))),
+      ),
+    ),
+    h("li", { class: "muted" }, "every other term: the packaged transfer functions (sim_core/data/ratings.toml)"),
+  );
+}
+
+/** Predicted scores of a run, packaged beside refitted, for the indicators a refit touches. */
+function comparedPredictions(prediction) {
+  const touched = new Set(prediction.transfers.map((t) => `${t.category}.${t.indicator}`));
+  const rows = [];
+  for (const r of prediction.results) {
+    for (const [indicator, packaged] of Object.entries(r.packaged)) {
+      if (!touched.has(`${r.category}.${indicator}`)) continue;
+      const refitted = r.refitted[indicator];
+      const delta = packaged === null || refitted === null ? null : refitted - packaged;
+      rows.push(
+        h(
+          "tr",
+          { class: delta ? "differs" : "", dataset: { condition: r.condition, indicator } },
+          h("td", {}, r.condition),
+          h("td", {}, indicator),
+          h("td", { class: "num packaged" }, fmt(packaged, 1)),
+          h("td", { class: "num refitted" }, fmt(refitted, 1)),
+          h("td", { class: "num delta" }, delta === null ? "–" : `${delta > 0 ? "+" : ""}${fmt(delta, 1)}`),
+        ),
+      );
+    }
+  }
+  if (!rows.length) {
+    const terms = prediction.transfers.map((t) => t.refit.key).join(", ");
+    return h("p", { id: "refit-none" }, `No condition of this run has an indicator the chosen refits change (${terms}).`);
+  }
+  return table(["Condition", "Indicator", "Predicted, packaged", "Predicted, with refit", "Δ"], rows, { id: "refit-predictions", class: "data" });
+}
+
+/** Choose stored refits and show the run's predicted scores with them beside the packaged. */
+function refitSection(run) {
+  const holder = h("div");
+  const out = h("div");
+  const section = h(
+    "section",
+    { id: "refit-section" },
+    h("h3", {}, "Predicted scores with a stored panel refit"),
+    h(
+      "p",
+      { class: "muted" },
+      "Predicted scores are model estimates from this run's objective metrics, not panel scores. A refit is one transfer function fitted to a session's panel means (results page → Objective vs subjective → Refit); it replaces the packaged one for its term. At most one refit per term.",
+    ),
+    holder,
+    out,
+  );
+  const predict = async (ids) => {
+    out.replaceChildren(h("p", { class: "muted" }, "predicting…"));
+    try {
+      const query = ids.map((id) => `refit=${id}`).join("&");
+      const prediction = await api(`/api/runs/${run.id}/predictions?${query}`);
+      out.replaceChildren(
+        h("h4", {}, `Run ${run.id} (${run.vehicle}): predicted scores, packaged and with ${ids.length === 1 ? "the refit" : `${ids.length} refits`}`),
+        h("p", {}, "Transfer functions used:"),
+        transfersList(prediction.transfers),
+        h("p", { class: "muted" }, "Only the indicators a refit changes are listed; every other predicted score equals the packaged one in the table above."),
+        h("div", { class: "scroll" }, comparedPredictions(prediction)),
+      );
+    } catch (error) {
+      out.replaceChildren(errorBox(error), ...(error.errors || []).map((e) => h("div", { class: "field-error" }, `${e.field}: ${e.message}`)));
+    }
+  };
+  api("/api/refits")
+    .then((refits) => {
+      if (!refits.length) {
+        holder.replaceChildren(h("p", { id: "no-refits" }, "No stored refits yet: refit a transfer function on a session's results page (Objective vs subjective)."));
+        return;
+      }
+      const boxes = refits.map((r) => h("input", { type: "checkbox", name: "refit", value: String(r.id) }));
+      const apply = h("button", { type: "button", id: "refit-apply" }, "Predict with the selected refits");
+      apply.addEventListener("click", () => {
+        const ids = boxes.filter((b) => b.checked).map((b) => Number(b.value));
+        if (!ids.length) out.replaceChildren(errorBox(new Error("Choose at least one stored refit.")));
+        else predict(ids);
+      });
+      holder.replaceChildren(
+        h("ul", { id: "refits", class: "plain" }, refits.map((r, i) => h("li", { dataset: { refit: r.id } }, h("label", {}, boxes[i], " ", refitLabel(r))))),
+        apply,
+      );
+    })
+    .catch((error) => holder.replaceChildren(errorBox(error)));
+  return section;
 }
 
 function runSection(vehicles, matrix) {
@@ -204,18 +328,23 @@ function runSection(vehicles, matrix) {
   const bar = h("progress", { max: 1, value: 0, id: "run-progress" });
   const status = h("span", { id: "run-status" });
   const out = h("div", { class: "scroll" });
+  const refits = h("div");
   let timer = null;
   const poll = async (id) => {
     const run = await api(`/api/runs/${id}`);
     bar.value = run.progress;
     status.textContent = ` run ${run.id}: ${run.status} ${Math.round(run.progress * 100)} %`;
-    if (run.status === "done") out.replaceChildren(runResults(run));
-    else if (run.status === "failed") out.replaceChildren(errorBox(new Error(run.error || "run failed")));
+    if (run.status === "done") {
+      out.replaceChildren(runResults(run));
+      refits.replaceChildren(refitSection(run));
+    } else if (run.status === "failed") out.replaceChildren(errorBox(new Error(run.error || "run failed")));
     else timer = setTimeout(() => poll(id).catch((e) => out.replaceChildren(errorBox(e))), POLL_MS);
   };
   const start = async () => {
     clearTimeout(timer);
     out.replaceChildren();
+    refits.replaceChildren();
+    bar.value = 0;
     const ids = conditions.value ? matrix.conditions.filter((c) => c.category === conditions.value).map((c) => c.id) : undefined;
     const ref = /^\d+$/.test(vehicle.value) ? Number(vehicle.value) : vehicle.value;
     try {
@@ -227,10 +356,11 @@ function runSection(vehicles, matrix) {
   };
   const section = h(
     "section",
-    { class: "card" },
+    { class: "card", id: "runs" },
     h("h2", {}, "Headless matrix run"),
     h("p", {}, vehicle, " ", conditions, " ", h("button", { type: "button", id: "run-start", onclick: start }, "Run"), " ", bar, status),
     out,
+    refits,
   );
   return { section, stop: () => clearTimeout(timer) };
 }
