@@ -35,7 +35,7 @@ def register(app: FastAPI) -> DriveManager:
     app.state.drive_manager = manager
     app.include_router(ws.router)
     app.include_router(diagnostics.make_router(manager))
-    replays = replay.ReplayManager(registry, app.state.trace_store)
+    replays = replay.ReplayManager(registry, app.state.trace_store, manager.viewers)
     app.state.replay_manager = replays
     app.include_router(replay.make_router(replays))
     inner = app.router.lifespan_context

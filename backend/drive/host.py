@@ -48,7 +48,7 @@ STOP_TIMEOUT_S = 10.0
 WEB_NICE = -10  # the event loop and the relay thread: ahead of batch work on a loaded machine
 
 
-def _start_without_main(process: Any) -> None:
+def start_without_main(process: Any) -> None:
     """Start a spawned process that does not re-import the parent's ``__main__``.
 
     ``spawn`` normally runs the parent's main script (or module) again in the child; whatever
@@ -148,7 +148,7 @@ class SimHost:
             name="fcv-sim-host",
             daemon=True,
         )
-        _start_without_main(process)
+        start_without_main(process)
         commands_r.close()
         events_w.close()
         self._process, self._commands, self._events = process, commands_w, events_r

@@ -51,7 +51,8 @@ from backend.models import Trial
 from backend.runs import jsonable
 from backend.traces import TraceStore, save_trial_trace
 from backend.vehicles import VehicleSpec, session_variant_spec
-from backend.viewer import DriveViewer, ViewerRegistry, viewer_url
+from backend.viewer.host import ViewerHost
+from backend.viewer.proxy import ViewerRegistry, viewer_url
 from sim_core.conditions import CONDITIONS, Condition
 
 log = logging.getLogger(__name__)
@@ -104,7 +105,8 @@ class DriveManager:
         trace_store: TraceStore,
         registry: ViewerRegistry | None,
         *,
-        viewer_factory: Callable[[], Viewer] | None = DriveViewer,
+        viewer_factory: Callable[[], Viewer] | None = None,
+        viewers: ViewerHost | None = None,
         host: SimHost | None = None,
         max_drive_s: float = MAX_DRIVE_S,
         abandon_after_s: float = ABANDON_AFTER_S,
@@ -112,6 +114,9 @@ class DriveManager:
         self._sessions = session_factory
         self._store = trace_store
         self._registry = registry
+        self.viewers = viewers or ViewerHost()
+        if viewer_factory is None:
+            viewer_factory = self._new_viewer
         self._viewer_factory = viewer_factory if registry is not None else None
         self.max_drive_s = max_drive_s
         self.abandon_after_s = abandon_after_s
@@ -152,10 +157,14 @@ class DriveManager:
             self.host.start(self)
             return self.host
 
+    def _new_viewer(self) -> Viewer:
+        return self.viewers.create("FCV drive")
+
     def close(self, timeout_s: float = 10.0) -> None:
-        """Discard running drives, then stop the viewer feed and the sim host."""
+        """Discard running drives, then stop the viewer feed, the viewers and the sim host."""
         self.stop_all(timeout_s)
         self._feed.stop()
+        self.viewers.stop()
         with self._host_lock:
             self._opened = False
             self.host.stop()

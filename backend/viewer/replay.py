@@ -1,11 +1,12 @@
 """Replay a recorded trial in the 3D viewer: the stored trace played back at real time.
 
-``POST /api/trials/{trial_id}/replay`` (admin) starts a :class:`~backend.viewer.scene.DriveViewer`
-for the trial's stored trace and answers its same-origin URL (``/viewer/<key>/``, the proxy of
-:mod:`backend.viewer.proxy`); ``GET/POST/DELETE /api/replays/{key}`` read the playback position,
-play, pause or seek (``t_s``, seconds from the trace start), and stop it. A replay thread feeds
-the viewer at :data:`FRAME_S` with the trace row at the playback time; a replay nobody touched
-for :data:`IDLE_S` stops by itself, as do all replays at server shutdown.
+``POST /api/trials/{trial_id}/replay`` (admin) starts a viewer (in the viewer host,
+:mod:`backend.viewer.host`) for the trial's stored trace and answers its same-origin URL
+(``/viewer/<key>/``, the proxy of :mod:`backend.viewer.proxy`); ``GET/POST/DELETE
+/api/replays/{key}`` read the playback position, play, pause or seek (``t_s``, seconds from
+the trace start), and stop it. A replay thread feeds the viewer at :data:`FRAME_S` with the
+trace row at the playback time; a replay nobody touched for :data:`IDLE_S` stops by itself, as
+do all replays at server shutdown.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from backend.deps import AdminOnly, DbSession
 from backend.errors import FieldError
 from backend.models import Trial
 from backend.traces import TraceStore
+from backend.viewer.host import RemoteViewer, ViewerHost, ViewerUnavailable
 from backend.viewer.proxy import ViewerRegistry, viewer_url
-from backend.viewer.scene import DriveViewer
 from sim_core.layout import STATE_FIELDS
 from sim_core.metrics import jerk_mps3, sample_period_s
 
@@ -52,7 +53,7 @@ class ReplayControl(BaseModel):
 class Replay:
     """One trial's trace played into one viewer by its own thread."""
 
-    def __init__(self, trial_id: int, trace: dict[str, np.ndarray], viewer: DriveViewer) -> None:
+    def __init__(self, trial_id: int, trace: dict[str, np.ndarray], viewer: RemoteViewer) -> None:
         missing = [f for f in ("time_s", "throttle", "brake") if f not in trace]
         if missing:
             raise ValueError(f"the stored trace has no {', '.join(missing)}")
@@ -130,9 +131,10 @@ class Replay:
 class ReplayManager:
     """The server's replays by viewer key."""
 
-    def __init__(self, registry: ViewerRegistry, store: TraceStore) -> None:
+    def __init__(self, registry: ViewerRegistry, store: TraceStore, viewers: ViewerHost) -> None:
         self._registry = registry
         self._store = store
+        self._viewers = viewers
         self._replays: dict[str, Replay] = {}
         self._lock = threading.Lock()
 
@@ -141,7 +143,10 @@ class ReplayManager:
             raise HTTPException(status.HTTP_409_CONFLICT, "this trial has no recorded drive yet")
         self.expire()
         trace = self._store.load(trial.trace_path)
-        viewer = DriveViewer(title=f"Replay · trial {trial.id}")
+        try:
+            viewer = self._viewers.create(title=f"Replay · trial {trial.id}")
+        except ViewerUnavailable as exc:
+            raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, str(exc)) from None
         try:
             replay = Replay(trial.id, trace, viewer)
         except ValueError as exc:

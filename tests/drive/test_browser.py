@@ -22,9 +22,9 @@ def _speed_kph(page) -> float:
 
 def _camera_position(live: LiveServer, trial_id: int) -> np.ndarray:
     drive = live.app.state.drive_manager.drive(trial_id)
-    clients = list(drive.viewer.server.get_clients().values())
-    assert clients, "the embedded viewer is connected through the proxy"
-    return np.array(clients[0].camera.position)
+    cameras = drive.viewer.cameras()
+    assert cameras, "the embedded viewer is connected through the proxy"
+    return np.array(cameras[0])
 
 
 def test_invite_drive_view_and_score(
@@ -50,7 +50,7 @@ def test_invite_drive_view_and_score(
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:  # until the viewer reported its camera
             drive = live_server.app.state.drive_manager.drive(trial_id)
-            if drive is not None and drive.viewer.server.get_clients():
+            if drive is not None and drive.viewer is not None and drive.viewer.cameras():
                 try:
                     _camera_position(live_server, trial_id)
                     break

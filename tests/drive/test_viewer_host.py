@@ -1,0 +1,94 @@
+"""The viewer host: the 3D viewers' viser servers in a process of their own."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+from websockets.exceptions import InvalidHandshake
+from websockets.sync.client import connect
+
+from backend.viewer.host import ViewerHost
+from sim_core.layout import STATE_FIELDS, STATE_INDEX
+
+pytestmark = pytest.mark.integration
+
+WEB_MODULES = ("fastapi", "starlette", "uvicorn", "sqlalchemy", "backend.drive", "backend.models")
+
+
+def _row(distance_m: float) -> np.ndarray:
+    row = np.zeros(len(STATE_FIELDS))
+    row[STATE_INDEX["distance_m"]] = distance_m
+    row[STATE_INDEX["speed_mps"]] = 10.0
+    return row
+
+
+def _wait(condition, timeout_s: float = 30.0) -> None:
+    end = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > end:
+            raise TimeoutError("condition not met")
+        time.sleep(0.05)
+
+
+def test_viewers_run_in_their_own_process_and_stream_their_updates() -> None:
+    host = ViewerHost()
+    try:
+        viewer = host.create("test drive")
+        assert host.pid is not None and host.pid != os.getpid()
+        modules = host.modules()
+        assert "viser" in modules and "backend.viewer.scene" in modules
+        assert not [m for m in modules if m.startswith(WEB_MODULES)]
+
+        with connect(
+            f"ws://127.0.0.1:{viewer.port}",
+            subprotocols=["viser-v1.1.1"],  # type: ignore[list-item]
+            max_size=None,
+            compression=None,
+        ) as ws:
+            scene = ws.recv(timeout=10)
+            assert isinstance(scene, bytes) and len(scene) > 1000  # the scene, msgpack-encoded
+            with pytest.raises(TimeoutError):  # a static scene sends nothing more ...
+                while True:
+                    ws.recv(timeout=1.0)
+            for k in range(5):  # ... until the car moves
+                viewer.update(_row(1.0 + k), 0.3, 0.0, False, 0.0)
+            assert isinstance(ws.recv(timeout=10), bytes)
+        viewer.rewind()
+        viewer.stop()
+        viewer.stop()  # idempotent
+        viewer.update(_row(9.0), 0.3, 0.0, False, 0.0)  # a stopped viewer drops updates
+
+        def refused() -> bool:
+            try:
+                with connect(f"ws://127.0.0.1:{viewer.port}", open_timeout=2):
+                    return False
+            except (OSError, InvalidHandshake):  # nothing listens, or viser is shutting down
+                return True
+
+        _wait(refused)  # its server stopped and freed the port
+        assert host.alive
+    finally:
+        host.stop()
+    assert not host.alive and host.pid is None
+    host.stop()  # idempotent
+
+
+def test_a_dead_viewer_host_is_replaced_by_the_next_viewer() -> None:
+    host = ViewerHost()
+    try:
+        first = host.create()
+        pid = host.pid
+        assert pid is not None
+        os.kill(pid, signal.SIGKILL)
+        _wait(lambda: not host.alive)
+        first.update(_row(1.0), 0.0, 0.0, False, 0.0)  # dropped, no error
+        assert host.send("rewind", first.url_key) is False
+        second = host.create()
+        assert host.alive and host.pid not in (None, pid)
+        assert second.url_key != first.url_key
+    finally:
+        host.stop()
