@@ -55,7 +55,11 @@ def _page(page: Path) -> Callable[[], Response]:
 
 class FrontendFiles(StaticFiles):
     """``frontend/`` under /static; the HTML pages that load plotly.js as
-    :func:`backend.assets.plotly_page` serves them (the versioned plotly.js URL)."""
+    :func:`backend.assets.plotly_page` serves them (the versioned plotly.js URL).
+
+    Every file is sent with ``Cache-Control: no-cache``: a browser may keep it but asks again
+    (ETag / Last-Modified, answered 304 when unchanged) before using it, so after an update it
+    never runs an old module beside new ones."""
 
     def file_response(
         self,
@@ -65,11 +69,13 @@ class FrontendFiles(StaticFiles):
         status_code: int = 200,
     ) -> Response:
         path = Path(full_path)
+        response: Response | None = None
         if path.suffix == ".html" and status_code == 200:
-            page = assets.plotly_page(path)
-            if page is not None:
-                return page
-        return super().file_response(full_path, stat_result, scope, status_code)
+            response = assets.plotly_page(path)
+        if response is None:
+            response = super().file_response(full_path, stat_result, scope, status_code)
+        response.headers.setdefault("Cache-Control", assets.REVALIDATE)
+        return response
 
 
 def _add_pages(app: FastAPI, settings: Settings) -> None:

@@ -153,3 +153,13 @@ def test_admin_page_preloads_every_module_it_imports() -> None:
     graph = _imports(FRONTEND / "admin" / "app.js", {"app.js"})
     assert len(graph) >= 9
     assert preloaded == graph
+
+
+def test_static_files_are_revalidated_before_use(studio: TestClient) -> None:
+    first = studio.get("/static/admin/app.js")
+    assert first.status_code == 200 and first.headers["cache-control"] == "no-cache"
+    validator = first.headers["etag"]
+    again = studio.get("/static/admin/app.js", headers={"If-None-Match": validator})
+    assert again.status_code == 304 and again.content == b""  # unchanged: nothing resent
+    page = studio.get("/static/admin.html")
+    assert page.status_code == 200 and page.headers["cache-control"] == "no-cache"
