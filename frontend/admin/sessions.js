@@ -28,13 +28,26 @@ async function confirmDelete(session) {
   return true;
 }
 
+/** A click handler that runs `action` and, when it fails, says why beside the button. */
+function guarded(action) {
+  return async (event) => {
+    const cell = event.currentTarget.parentElement;
+    cell.querySelector(":scope > .error")?.remove();
+    try {
+      await action();
+    } catch (error) {
+      cell.append(errorBox(error));
+    }
+  };
+}
+
 function statusButtons(session, refresh) {
   const buttons = [];
   if (session.status !== "open") {
-    buttons.push(h("button", { type: "button", class: "open", onclick: async () => refresh(await setStatus(session.id, "open")) }, session.status === "closed" ? "Re-open" : "Open"));
+    buttons.push(h("button", { type: "button", class: "open", onclick: guarded(async () => refresh(await setStatus(session.id, "open"))) }, session.status === "closed" ? "Re-open" : "Open"));
   }
   if (session.status === "open") {
-    buttons.push(h("button", { type: "button", class: "close", onclick: async () => refresh(await setStatus(session.id, "close")) }, "Close"));
+    buttons.push(h("button", { type: "button", class: "close", onclick: guarded(async () => refresh(await setStatus(session.id, "close"))) }, "Close"));
   }
   return buttons;
 }
@@ -54,7 +67,7 @@ function sessionRow(session, reload) {
       statusButtons(session, reload),
       h("a", { href: `#/sessions/${session.id}/progress` }, "Progress"),
       h("a", { href: `#/sessions/${session.id}/results` }, "Results"),
-      h("button", { type: "button", class: "danger", onclick: async () => (await confirmDelete(session)) && reload() }, "Delete"),
+      h("button", { type: "button", class: "danger", onclick: guarded(async () => (await confirmDelete(session)) && reload()) }, "Delete"),
     ),
   );
 }

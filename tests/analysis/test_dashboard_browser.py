@@ -374,3 +374,19 @@ def test_session_open_close_and_delete_with_confirmation(page, live: Live) -> No
     assert len(messages) == 2 and deletes == [f"{live.base_url}/api/sessions/{sid}"]
     assert live.http.get(f"/api/sessions/{sid}", headers=ADMIN).status_code == 404
     assert all(s["id"] != sid for s in live.http.get("/api/sessions", headers=ADMIN).json())
+
+    # a failed action says why beside its button: here the session went away meanwhile
+    other = live.http.post(
+        "/api/sessions",
+        json={"name": "Gone meanwhile", "variants": ["fcv_midsize"], "evaluators": [{"name": "B"}]},
+        headers=ADMIN,
+    ).json()["id"]
+    other_row = f"#sessions tr[data-session='{other}']"
+    page.goto(f"{live.base_url}/admin#/sessions")
+    page.reload()
+    page.wait_for_selector(f"{other_row} .status.draft")
+    assert live.http.delete(f"/api/sessions/{other}", headers=ADMIN).status_code == 204
+    page.click(f"{other_row} button.open")
+    alert = page.wait_for_selector(f"{other_row} td.actions > .error[role=alert]")
+    assert alert.inner_text().strip()  # the API's reason, shown
+    assert page.query_selector(f"{other_row} .status.draft") is not None  # not shown as opened
