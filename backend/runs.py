@@ -28,6 +28,7 @@ from sqlalchemy import update
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.models import BatchRun, utcnow
+from backend.processes import BATCH_NICE, lower_priority
 from backend.traces import TraceStore, run_trace_name
 
 log = logging.getLogger(__name__)
@@ -98,7 +99,9 @@ def execute_job(job: RunJob, send_progress: Any) -> RunOutcome:
 
 
 def _worker_main(conn: Connection) -> None:
-    """Entry point of the worker process: execute jobs from ``conn`` until None or EOF."""
+    """Entry point of the worker process: execute jobs from ``conn`` until None or EOF (at
+    a lower priority: headless runs yield to drives and pages on a busy machine)."""
+    lower_priority(BATCH_NICE)
     while True:
         try:
             job = conn.recv()

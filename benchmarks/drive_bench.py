@@ -17,10 +17,13 @@ records every wake-up later than :data:`PROBE_REPORT_S`. Nothing of the studio c
 a probe stall is the machine's (a virtual CPU not running, kernel work); each late tick of the
 sim host is matched against the probes' stalls at the same moment.
 
+With ``--batch`` a headless matrix run (``POST /api/runs``, all 37 conditions) is kept going
+in the studio's batch worker the whole time: the drives must keep their targets beside it.
+
 Usage::
 
     .venv/bin/python benchmarks/drive_bench.py [--drives 8] [--seconds 60] [--condition cruise_50]
-        [--no-viewers] [--probe] [--json]
+        [--no-viewers] [--probe] [--batch] [--json]
 
 Targets (issue 5): no tick later than 5 ms behind its deadline, p99 lateness under 2 ms;
 pedal-to-state round trip p99 under 20 ms.
@@ -38,6 +41,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -119,6 +123,18 @@ def _probe_report(probes: list[tuple[int, Any, Any]], host: dict[str, Any]) -> d
         },
         "late_ticks_on_a_machine_stall": matched,
     }
+
+
+def _batch_runs(base: str, stop: threading.Event, done: list[int]) -> None:
+    """Keep one headless matrix run going until ``stop``; count the finished ones."""
+    admin = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+    while not stop.is_set():
+        run = httpx.post(f"{base}/api/runs", json={}, headers=admin, timeout=30).json()
+        while not stop.wait(0.5):
+            state = httpx.get(f"{base}/api/runs/{run['id']}", headers=admin, timeout=30).json()
+            if state["status"] in ("done", "failed"):
+                done[0] += state["status"] == "done"
+                break
 
 
 def _free_port() -> int:
@@ -284,6 +300,7 @@ def main() -> None:
     parser.add_argument("--condition", default="cruise_50")
     parser.add_argument("--no-viewers", action="store_true", help="no viewer sockets")
     parser.add_argument("--probe", action="store_true", help="watch the machine's own stalls")
+    parser.add_argument("--batch", action="store_true", help="headless runs at the same time")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     load_before = _load()
@@ -296,7 +313,16 @@ def main() -> None:
             _wait_healthy(base, server)
             trials = _session(base, args.drives, args.condition)
             probes = _start_probes(args.seconds + 15) if args.probe else []
-            results = asyncio.run(_run(ws_base, trials, args.seconds, not args.no_viewers))
+            stop_batch, batch_done = threading.Event(), [0]
+            batch = threading.Thread(target=_batch_runs, args=(base, stop_batch, batch_done))
+            if args.batch:
+                batch.start()
+            try:
+                results = asyncio.run(_run(ws_base, trials, args.seconds, not args.no_viewers))
+            finally:
+                stop_batch.set()
+                if args.batch:
+                    batch.join(60)
             host = httpx.get(
                 f"{base}/api/drive/host",
                 params={"seconds": args.seconds + 30, "threshold_ms": 2.0},
@@ -338,12 +364,15 @@ def main() -> None:
         ),
         "cpu_count": os.cpu_count(),
         "host": host,
+        "batch_runs_done": batch_done[0] if args.batch else None,
         "probe": _probe_report(probes, host) if probes else None,
     }
     if args.json:
         print(json.dumps(summary, indent=2))
         return
     viewers = "viewers on" if summary["viewers"] else "viewers off"
+    if args.batch:
+        viewers += f", {batch_done[0]} headless matrix runs alongside"
     print(
         f"{summary['drives']} concurrent drives of {args.condition}, {args.seconds:g} s each, "
         f"{viewers}, {summary['cpu_count']} CPUs, load average before "

@@ -20,10 +20,7 @@ import fcntl
 import itertools
 import logging
 import multiprocessing as mp
-import os
-import sys
 import threading
-import types
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any, Protocol
@@ -38,6 +35,7 @@ from backend.drive.realtime import (
     TickOut,
     serve,
 )
+from backend.processes import start_without_main
 
 log = logging.getLogger(__name__)
 
@@ -45,38 +43,6 @@ MAX_DRIVES = 64  # pedal slots, i.e. drives that can run at the same time
 PIPE_BYTES = 1 << 20  # event pipe capacity asked for (Linux F_SETPIPE_SZ)
 _F_SETPIPE_SZ = 1031
 STOP_TIMEOUT_S = 10.0
-WEB_NICE = -10  # the event loop and the relay thread: ahead of batch work on a loaded machine
-
-
-def start_without_main(process: Any) -> None:
-    """Start a spawned process that does not re-import the parent's ``__main__``.
-
-    ``spawn`` normally runs the parent's main script (or module) again in the child; whatever
-    that imports (a server script imports the whole web app) would load into the sim host. With
-    a blank ``__main__`` while the process starts, the child imports only what its target needs.
-    """
-    main = sys.modules["__main__"]
-    sys.modules["__main__"] = types.ModuleType("__main__")
-    try:
-        process.start()
-    finally:
-        sys.modules["__main__"] = main
-
-
-def raise_thread_priority(nice: int = WEB_NICE) -> str:
-    """Lower the calling thread's nice value to ``nice`` (Linux: per thread) if allowed.
-
-    The round trip crosses two web-process threads (the relay and the event loop); on a loaded
-    machine each waits for a CPU behind other processes' work unless it is ahead of them.
-    Returns what the thread runs with now (``nice …`` or ``normal`` when refused).
-    """
-    try:
-        tid = threading.get_native_id()
-        if os.getpriority(os.PRIO_PROCESS, tid) > nice:
-            os.setpriority(os.PRIO_PROCESS, tid, nice)
-        return f"nice {os.getpriority(os.PRIO_PROCESS, tid)}"
-    except (AttributeError, OSError):
-        return "normal"
 
 
 class HostUnavailable(RuntimeError):
@@ -253,7 +219,6 @@ class SimHost:
     def _relay_main(self) -> None:
         events, listener = self._events, self._listener
         assert events is not None and listener is not None
-        log.debug("sim host relay runs with %s", raise_thread_priority())
         try:
             while True:
                 event = events.recv()

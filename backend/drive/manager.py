@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import sys
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,7 +33,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from backend.auth import AuthError, authenticate_evaluator
 from backend.drive.analysis import analyse
-from backend.drive.host import EndedDrive, HostUnavailable, SimHost, raise_thread_priority
+from backend.drive.host import EndedDrive, HostUnavailable, SimHost
 from backend.drive.instructions import instructions
 from backend.drive.messages import DriveInfo, Lateness, Notice, Phase, encode
 from backend.drive.outbox import Outbox
@@ -58,7 +57,6 @@ from sim_core.conditions import CONDITIONS, Condition
 log = logging.getLogger(__name__)
 
 CLOSE_TAKEN_OVER = 4409
-WEB_SWITCH_INTERVAL_S = 0.001
 
 
 class DriveRefused(Exception):
@@ -132,17 +130,7 @@ class DriveManager:
 
     # ---- life cycle ---------------------------------------------------------------------
     def open(self) -> None:
-        """Allow drives (the app's lifespan calls this once, on the event loop's thread).
-
-        Also shortens this process's GIL switch interval to :data:`WEB_SWITCH_INTERVAL_S`: the
-        relay thread and the event loop each wait at most that long for the GIL when a viewer
-        or another busy thread holds it (Python's default, 5 ms, is a quarter of the round-trip
-        budget), and, called on the event loop's thread, moves that thread ahead of other
-        processes' work (:func:`~backend.drive.host.raise_thread_priority`).
-        """
-        if sys.getswitchinterval() > WEB_SWITCH_INTERVAL_S:
-            sys.setswitchinterval(WEB_SWITCH_INTERVAL_S)
-        log.info("the drive event loop runs with %s", raise_thread_priority())
+        """Allow drives (the app's lifespan calls this once)."""
         self._opened = True
 
     def ensure_host(self) -> SimHost:

@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from backend.processes import VIEWER_NICE, lower_priority, start_without_main
+
 log = logging.getLogger(__name__)
 
 CREATE_TIMEOUT_S = 60.0
@@ -106,8 +108,6 @@ class ViewerHost:
         """Start the process (again, if it died). Call with the lock held."""
         if self._process is not None and self._process.is_alive():
             return
-        from backend.drive.host import start_without_main
-
         self._close_pipes()
         commands_r, commands_w = self._ctx.Pipe(duplex=False)
         replies_r, replies_w = self._ctx.Pipe(duplex=False)
@@ -294,6 +294,7 @@ def serve(commands: Connection, replies: Connection) -> None:
     """The viewer host's main function: handle commands until ``("shutdown",)`` or until the
     web process is gone."""
     logging.basicConfig(level=logging.WARNING, format="viewer host: %(levelname)s %(message)s")
+    lower_priority(VIEWER_NICE)  # 3D frames yield to the drive sockets on a busy machine
     viewers = _Viewers(replies)
     try:
         while True:

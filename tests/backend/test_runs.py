@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import time
 
 import pytest
@@ -10,6 +11,7 @@ from fastapi.testclient import TestClient
 
 from backend.app import create_app
 from backend.models import BatchRun
+from backend.processes import BATCH_NICE
 from backend.runs import INTERRUPTED
 from backend.settings import Settings
 
@@ -167,6 +169,8 @@ def test_a_dying_worker_process_fails_the_run_and_is_replaced(client: TestClient
             break
         assert time.monotonic() < deadline, "the worker never reported progress"
         time.sleep(0.05)
+    # headless runs are background work: below the web process, which serves drives and pages
+    assert os.getpriority(os.PRIO_PROCESS, process.pid) >= max(os.nice(0), BATCH_NICE)
     process.kill()
     run = _wait(client, first)
     assert run["status"] == "failed" and "worker process died" in run["error"]

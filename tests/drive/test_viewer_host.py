@@ -11,6 +11,7 @@ import pytest
 from websockets.exceptions import InvalidHandshake
 from websockets.sync.client import connect
 
+from backend.processes import VIEWER_NICE
 from backend.viewer.host import ViewerHost
 from sim_core.layout import STATE_FIELDS, STATE_INDEX
 
@@ -41,6 +42,8 @@ def test_viewers_run_in_their_own_process_and_stream_their_updates() -> None:
         assert host.pid is not None and host.pid != os.getpid()
         modules = host.modules()
         assert "viser" in modules and "backend.viewer.scene" in modules
+        # 3D frames are below the web process, which carries the drive sockets
+        assert os.getpriority(os.PRIO_PROCESS, host.pid) >= max(os.nice(0), VIEWER_NICE)
         assert not [m for m in modules if m.startswith(WEB_MODULES)]
 
         with connect(
