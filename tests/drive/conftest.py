@@ -24,6 +24,15 @@ ADMIN_TOKEN = "drive-test-admin-token-0123456789"
 ADMIN = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
 
 
+def wait_until(condition: Callable[[], bool], timeout_s: float = 30.0) -> None:
+    """Poll ``condition`` every 10 ms until it holds; TimeoutError after ``timeout_s``."""
+    end = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > end:
+            raise TimeoutError("condition not met")
+        time.sleep(0.01)
+
+
 def bearer(token: str) -> dict[str, str]:
     """An Authorization header for ``token``."""
     return {"Authorization": f"Bearer {token}"}

@@ -34,6 +34,8 @@ from backend.drive.realtime import (
 from sim_core.layout import STATE_INDEX
 from sim_core.params import load_vehicle
 
+from .conftest import wait_until
+
 WEB_MODULES = (
     "fastapi",
     "starlette",
@@ -238,14 +240,6 @@ def _minor_faults(pid: int | None) -> int:
         return int(stat.read().rsplit(")", 1)[1].split()[7])
 
 
-def _wait(condition, timeout_s: float = 30.0) -> None:
-    end = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > end:
-            raise TimeoutError("condition not met")
-        time.sleep(0.01)
-
-
 def test_the_sim_host_runs_drives_in_its_own_process_without_web_code() -> None:
     host, listener = SimHost(slots=2), _Listener()
     host.start(listener)
@@ -261,7 +255,7 @@ def test_the_sim_host_runs_drives_in_its_own_process_without_web_code() -> None:
         assert host.send("start", _spec(drive, slot, road_disturbance=True))
         assert listener.ready.wait(30.0)
         host.pedals.write(slot, 1, 0.4, 0.0, 42.0, time.perf_counter())
-        _wait(lambda: any(t.echo_t_ms == 42.0 and t.throttle == 0.4 for t in listener.ticks))
+        wait_until(lambda: any(t.echo_t_ms == 42.0 and t.throttle == 0.4 for t in listener.ticks))
         faults_before = _minor_faults(host.pid)
         while len(listener.ticks) < 200:  # keep the input fresh while ticks come
             host.pedals.write(slot, 1, 0.4, 0.0, 42.0, time.perf_counter())

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import time
 
 import numpy as np
 import pytest
@@ -14,6 +13,8 @@ from websockets.sync.client import connect
 from backend.processes import VIEWER_NICE
 from backend.viewer.host import ViewerHost
 from sim_core.layout import STATE_FIELDS, STATE_INDEX
+
+from .conftest import wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -25,14 +26,6 @@ def _row(distance_m: float) -> np.ndarray:
     row[STATE_INDEX["distance_m"]] = distance_m
     row[STATE_INDEX["speed_mps"]] = 10.0
     return row
-
-
-def _wait(condition, timeout_s: float = 30.0) -> None:
-    end = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > end:
-            raise TimeoutError("condition not met")
-        time.sleep(0.05)
 
 
 def test_viewers_run_in_their_own_process_and_stream_their_updates() -> None:
@@ -72,7 +65,7 @@ def test_viewers_run_in_their_own_process_and_stream_their_updates() -> None:
             except (OSError, InvalidHandshake):  # nothing listens, or viser is shutting down
                 return True
 
-        _wait(refused)  # its server stopped and freed the port
+        wait_until(refused)  # its server stopped and freed the port
         assert host.alive
     finally:
         host.stop()
@@ -87,7 +80,7 @@ def test_a_dead_viewer_host_is_replaced_by_the_next_viewer() -> None:
         pid = host.pid
         assert pid is not None
         os.kill(pid, signal.SIGKILL)
-        _wait(lambda: not host.alive)
+        wait_until(lambda: not host.alive)
         first.update(_row(1.0), 0.0, 0.0, False, 0.0)  # dropped, no error
         assert host.send("rewind", first.url_key) is False
         second = host.create()
