@@ -89,7 +89,8 @@ class ViewerHost:
         self._lock = threading.Lock()
         self._process: Any = None
         self._commands: Connection | None = None
-        self._waiting: dict[int, tuple[threading.Event, list[Any]]] = {}
+        # token -> (answered, answer, the process asked): a reader fails only its own process's
+        self._waiting: dict[int, tuple[threading.Event, list[Any], Any]] = {}
         self._tokens = itertools.count(1)
 
     @property
@@ -119,7 +120,7 @@ class ViewerHost:
         replies_w.close()
         self._process, self._commands = process, commands_w
         threading.Thread(
-            target=self._read, args=(replies_r,), name="viewer-host-replies", daemon=True
+            target=self._read, args=(replies_r, process), name="viewer-host-replies", daemon=True
         ).start()
         log.info("viewer host %s started", process.pid)
 
@@ -145,10 +146,10 @@ class ViewerHost:
         :class:`ViewerUnavailable` on a failure or no answer."""
         token = next(self._tokens)
         done, out = threading.Event(), []
-        self._waiting[token] = (done, out)
         try:
             with self._lock:
                 self._ensure()
+                self._waiting[token] = (done, out, self._process)
             if not self.send(command, token, *args) or not done.wait(timeout_s):
                 raise ViewerUnavailable("the viewer host did not answer")
             if out[0] == "failed":
@@ -186,7 +187,7 @@ class ViewerHost:
             if self._process is process:
                 self._process = None
 
-    def _read(self, replies: Connection) -> None:
+    def _read(self, replies: Connection, process: Any) -> None:
         try:
             while True:
                 reply = replies.recv()
@@ -200,8 +201,8 @@ class ViewerHost:
         finally:
             with contextlib.suppress(OSError):
                 replies.close()
-            for done, out in list(self._waiting.values()):  # nobody will answer them now
-                if not done.is_set():
+            for done, out, asked in list(self._waiting.values()):  # nobody will answer them now
+                if asked is process and not done.is_set():
                     out.extend(["failed", "the viewer host stopped"])
                     done.set()
 

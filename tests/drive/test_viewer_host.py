@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import signal
+import threading
 
 import numpy as np
 import pytest
@@ -88,3 +90,16 @@ def test_a_dead_viewer_host_is_replaced_by_the_next_viewer() -> None:
         assert second.url_key != first.url_key
     finally:
         host.stop()
+
+
+def test_a_gone_viewer_host_fails_only_the_questions_asked_of_it() -> None:
+    host = ViewerHost()
+    old, new = object(), object()  # the process that went away, and the one started after it
+    asked_old = (threading.Event(), [], old)
+    asked_new = (threading.Event(), [], new)
+    host._waiting.update({1: asked_old, 2: asked_new})
+    replies, sender = mp.Pipe(duplex=False)
+    sender.close()  # the old process's end: gone
+    host._read(replies, old)
+    assert asked_old[0].is_set() and asked_old[1] == ["failed", "the viewer host stopped"]
+    assert not asked_new[0].is_set() and asked_new[1] == []  # still waits for its answer
