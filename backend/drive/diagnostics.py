@@ -23,12 +23,11 @@ MAX_LISTED = 200
 
 
 def host_report(manager: DriveManager, seconds: float, threshold_s: float) -> dict[str, Any]:
-    """The report of the last ``seconds`` of ticks (ticks with drives only)."""
+    """The report of the last ``seconds`` of ticks."""
     host = manager.host
     if not host.alive:
         raise HostUnavailable("the simulation host is not running (it starts with a drive)")
-    rows = host.timeline()
-    rows = rows[rows[:, 6] > 0]
+    rows = host.timeline()  # the loop records ticks that ran drives only
     if rows.size:
         rows = rows[rows[:, 0] >= rows[-1, 0] - seconds]
     late = rows[:, 2] - rows[:, 0] if rows.size else np.zeros(0)
