@@ -4,6 +4,7 @@ charts; leaving the page stops the replay."""
 from __future__ import annotations
 
 import io
+import time
 
 import numpy as np
 import pytest
@@ -45,9 +46,14 @@ def test_replay_page_plays_a_recorded_drive_in_3d(browser, live: Live) -> None:
     key = src.strip("/").split("/")[1]
     page.wait_for_selector("#replay-charts .main-svg")
     page.click("#replay-play")
-    page.wait_for_timeout(2500)
-    status = live.http.get(f"/api/replays/{key}", headers=ADMIN).json()
-    assert status["playing"] and status["t_s"] > 0.5  # the viewer plays along with the page
+    deadline = time.monotonic() + 15.0  # the seek and play requests, on a busy machine
+    while True:
+        status = live.http.get(f"/api/replays/{key}", headers=ADMIN).json()
+        if (status.get("playing") and status["t_s"] > 0.5) or time.monotonic() > deadline:
+            break
+        page.wait_for_timeout(250)
+    # the viewer plays along with the page
+    assert status["playing"] and status["t_s"] > 0.5, (status, frame.get_attribute("src"))
     page.wait_for_timeout(3000)  # software WebGL needs a moment for the first frames
     shot = Image.open(io.BytesIO(frame.screenshot())).convert("L")
     assert float(np.asarray(shot, dtype=np.float64).std()) > 5.0  # the 3D view is not blank
