@@ -14,6 +14,9 @@ camera's update rate (new camera poses drawn per second) and the frame rate. The
 finished and the stored trials' ``photon_latency`` is read back. ``--socket-drives K`` runs K
 more drives at the same time from drive_bench's websocket clients (the server's load of
 1 + K drives with one page measured: a panel's evaluators each have a computer of their own).
+Those clients (pedals at 50 Hz, every state and viewer message decoded in Python) run in a
+process of their own at the lowest CPU priority (nice 19): on a panel they run on the other
+evaluators' computers, here they may only use what the server and the measured page leave.
 
 ``--viser-camera``: the alternative, the server moving a viser client's camera. One
 :class:`backend.viewer.scene.DriveViewer` in this process, in its driver's-eye camera, is fed
@@ -37,6 +40,7 @@ import asyncio
 import contextlib
 import json
 import math
+import multiprocessing
 import os
 import tempfile
 import time
@@ -146,6 +150,26 @@ async def _drive_page(
         await context.close()
 
 
+def _socket_drives_main(
+    ws_base: str, sockets: list[tuple[int, str]], seconds: float, out: Any
+) -> None:
+    """The drives without a page, in a child process at the lowest CPU priority; puts their
+    pedal-to-state round trips (ms, pooled) on ``out``."""
+    os.nice(19)
+
+    async def run() -> list[Any]:
+        return await asyncio.gather(
+            *(
+                _drive(ws_base, trial, token, seconds, i, True)
+                for i, (trial, token) in enumerate(sockets)
+            ),
+            return_exceptions=True,
+        )
+
+    results = asyncio.run(run())
+    out.put([x for r in results if isinstance(r, dict) for x in r["rtts_ms"]])
+
+
 async def _photon(
     invites: list[dict[str, Any]],
     sockets: list[tuple[int, str]],
@@ -156,27 +180,42 @@ async def _photon(
 ) -> list[Any]:
     from playwright.async_api import async_playwright
 
+    others = None
+    ctx = multiprocessing.get_context("spawn")
+    rtts = ctx.Queue()
     async with async_playwright() as pw:
         browser = await pw.chromium.launch(
             executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS
         )
         try:
-            # drives without a page (drive_bench's clients: pedals at 50 Hz, every state read)
-            # run from the pages' start to their end (their cruise-assist run-up included)
-            others = [
-                _drive(ws_base, trial, token, seconds + 10, i, True)
-                for i, (trial, token) in enumerate(sockets)
-            ]
+            if sockets:
+                # drives without a page (drive_bench's clients: pedals at 50 Hz, every state
+                # read) from the pages' start to their end (their cruise-assist run-up included)
+                others = ctx.Process(
+                    target=_socket_drives_main,
+                    args=(ws_base, sockets, seconds + 10, rtts),
+                    daemon=True,
+                )
+                others.start()
             results = await asyncio.gather(
                 *(_drive_page(browser, invite, seconds, period_ms, low_res) for invite in invites),
-                *others,
                 return_exceptions=True,
             )
-            return [
+            pages = [
                 r if isinstance(r, dict) else {"failed": f"{type(r).__name__}: {r}"[:300]}
-                for r in results[: len(invites)]
+                for r in results
             ]
+            if others is not None:
+                # the socket drives' own pedal-to-state round trips: the server's share
+                socket_rtts = await asyncio.to_thread(rtts.get, True, 90)
+                for page in pages:
+                    page["socket_rtts_ms"] = socket_rtts
+            return pages
         finally:
+            if others is not None:
+                others.join(60)
+                if others.is_alive():
+                    others.terminate()
             await browser.close()
 
 
@@ -224,6 +263,7 @@ def photon(
         raise RuntimeError(f"every page failed: {failed}")
     samples = np.concatenate([np.asarray(p["snapshot"]["photon_ms"], dtype=float) for p in pages])
     sound = [p["snapshot"]["latency"]["sound_p50_ms"] for p in pages]
+    socket_rtts = np.asarray(pages[0].get("socket_rtts_ms", []), dtype=float)
     rumble = [p["snapshot"]["latency"]["rumble_p50_ms"] for p in pages]
     return {
         "drives": drives,
@@ -234,6 +274,8 @@ def photon(
         "photon_p50_ms": float(np.percentile(samples, 50)) if samples.size else None,
         "photon_p99_ms": float(np.percentile(samples, 99)) if samples.size else None,
         "photon_max_ms": float(samples.max()) if samples.size else None,
+        "socket_rtt_p50_ms": float(np.percentile(socket_rtts, 50)) if socket_rtts.size else None,
+        "socket_rtt_p99_ms": float(np.percentile(socket_rtts, 99)) if socket_rtts.size else None,
         "parts_per_page": [p["snapshot"]["latency_parts"] for p in pages],
         "sound_p50_ms_per_page": sound,
         "rumble_p50_ms_per_page": rumble,
@@ -407,6 +449,11 @@ def main() -> None:
             "  per page, input to the state's arrival p50/p99 "
             f"{parts['transport_p50_ms']:.1f}/{parts['transport_p99_ms']:.1f} ms, arrival to "
             f"the frame {parts['display_p50_ms']:.1f}/{parts['display_p99_ms']:.1f} ms"
+        )
+    if summary["socket_rtt_p99_ms"] is not None:
+        print(
+            "  the drives without a page, pedal-to-state round trip p50/p99 "
+            f"{summary['socket_rtt_p50_ms']:.1f}/{summary['socket_rtt_p99_ms']:.1f} ms"
         )
     print(f"  sound lag p50 per page (ms, incl. audio output): {summary['sound_p50_ms_per_page']}")
     print(f"  rumble lag p50 per page (ms, to playEffect): {summary['rumble_p50_ms_per_page']}")
