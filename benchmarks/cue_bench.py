@@ -158,13 +158,14 @@ def _socket_drives_main(
     os.nice(19)
 
     async def run() -> list[Any]:
-        return await asyncio.gather(
+        results: list[Any] = await asyncio.gather(
             *(
                 _drive(ws_base, trial, token, seconds, i, True)
                 for i, (trial, token) in enumerate(sockets)
             ),
             return_exceptions=True,
         )
+        return results
 
     results = asyncio.run(run())
     out.put([x for r in results if isinstance(r, dict) for x in r["rtts_ms"]])
