@@ -289,7 +289,12 @@ def test_the_sim_host_runs_drives_in_its_own_process_without_web_code() -> None:
         timeline = host.timeline()  # the scheduler's own record: one row per tick with a drive
         assert timeline.shape == (len(record), len(TIMELINE_FIELDS))
         deadline, woke, last_start, done, gc_s, commands_s, drives = timeline.T
-        np.testing.assert_allclose(np.diff(deadline), TICK_S, atol=1e-9)
+        # a tick apart, or more where the host fell too far behind (a machine stall) and
+        # re-based its deadline: those dropped ticks are the drive's `skipped`
+        steps = np.diff(deadline) / TICK_S
+        np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)
+        assert np.all(np.round(steps) >= 1)
+        assert int(np.round(steps).sum()) - len(steps) == ended.skipped
         assert (
             np.all(woke >= deadline) and np.all(last_start >= woke) and np.all(done >= last_start)
         )
