@@ -1,6 +1,6 @@
 // @ts-check
 // The admin pages' side of the REST API: the admin token and the invite links, kept in
-// sessionStorage for this tab, and api()/download() sent with the admin token.
+// sessionStorage for this tab, and api()/text()/download() sent with the admin token.
 
 import { apiClient } from "../common/api.js";
 
@@ -38,7 +38,7 @@ function prefetched(path) {
   return early.response;
 }
 
-export const { api, download } = apiClient({ token, prefetched });
+export const { api, download, text } = apiClient({ token, prefetched });
 
 /**
  * Invite links shown at creation, kept for this tab so they can be copied again.

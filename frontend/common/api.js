@@ -34,7 +34,7 @@ export class ApiError extends Error {
 }
 
 /**
- * `api()` and `download()` for the pages that authenticate with `token()`.
+ * `api()`, `text()` and `download()` for the pages that authenticate with `token()`.
  * @param {ClientOptions} options
  */
 export function apiClient({ token, prefetched = () => null }) {
@@ -80,6 +80,15 @@ export function apiClient({ token, prefetched = () => null }) {
   }
 
   /**
+   * The text of `path` (a CSV table).
+   * @param {string} path
+   * @returns {Promise<string>}
+   */
+  async function text(path) {
+    return (await request(path)).text();
+  }
+
+  /**
    * Fetch `path` with the token and save it as `filename` (CSV exports).
    * @param {string} path
    * @param {string} filename
@@ -94,5 +103,5 @@ export function apiClient({ token, prefetched = () => null }) {
     setTimeout(() => URL.revokeObjectURL(url), 1000);
   }
 
-  return { api, download };
+  return { api, download, text };
 }
