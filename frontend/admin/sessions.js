@@ -394,12 +394,15 @@ export function cuesText(cues) {
  * @param {Vehicle[]} vehicles
  * @param {Matrix} matrix
  * @param {(created: Session & { invites: Invite[] }) => void} onCreated
+ * @param {string[]} [preselected] the vehicles checked at first (ids as text), e.g. the
+ *   variants just saved from a sweep; default: the first vehicle
  */
-function createForm(vehicles, matrix, onCreated) {
+function createForm(vehicles, matrix, onCreated, preselected = []) {
   const errors = h("div");
   const name = h("input", { name: "name", required: true, size: 40, value: "Panel evaluation" });
   const description = h("textarea", { name: "description", rows: 2, cols: 60 });
-  const variantInputs = vehicles.map((v, i) => h("input", { type: "checkbox", name: "variant", value: String(v.id), checked: i === 0 }));
+  const chosen = new Set(preselected.filter((id) => vehicles.some((v) => String(v.id) === id)));
+  const variantInputs = vehicles.map((v, i) => h("input", { type: "checkbox", name: "variant", value: String(v.id), checked: chosen.size ? chosen.has(String(v.id)) : i === 0 }));
   const variantBoxes = vehicles.map((v, i) => h("label", { class: "variant" }, variantInputs[i], ` ${v.name} (${v.kind})`));
   const picker = conditionPicker(matrix);
   const panel = evaluatorSlots();
@@ -479,10 +482,12 @@ function createForm(vehicles, matrix, onCreated) {
 }
 
 /**
- * The sessions list and the create form.
+ * The sessions list and the create form; `query` `variants=3,4` (vehicle ids) checks those
+ * vehicles in the form and scrolls to it (the sweep page's link to its saved variants).
  * @param {HTMLElement} main
+ * @param {string} [query]
  */
-export async function sessionsPage(main) {
+export async function sessionsPage(main, query = "") {
   /** @type {[Session[], Vehicle[], Matrix]} */
   const [sessions, vehicles, matrix] = await Promise.all([api("/api/sessions"), api("/api/vehicles"), api("/api/conditions")]);
   const list = h("section", { class: "card" }, h("h1", {}, "Evaluation sessions"));
@@ -492,10 +497,17 @@ export async function sessionsPage(main) {
       ? table(["Name", "Status", "Vehicles", "Evaluators", "Completeness", ""], sessions.map((s) => sessionRow(s, reload)), { id: "sessions" })
       : h("p", {}, "No sessions yet."),
   );
-  const form = createForm(vehicles, matrix, (created) => {
-    location.hash = `#/sessions/${created.id}`;
-  });
+  const preselected = (new URLSearchParams(query).get("variants") || "").split(",").filter((id) => /^\d+$/.test(id));
+  const form = createForm(
+    vehicles,
+    matrix,
+    (created) => {
+      location.hash = `#/sessions/${created.id}`;
+    },
+    preselected,
+  );
   main.replaceChildren(list, form);
+  if (preselected.length) form.scrollIntoView();
 }
 
 /**
