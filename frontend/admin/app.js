@@ -8,6 +8,7 @@ import { progressPage } from "./progress.js";
 import { replayPage } from "./replay.js";
 import { resultsPage } from "./results.js";
 import { sessionPage, sessionsPage } from "./sessions.js";
+import { sweepPage, sweepsPage } from "./sweeps.js";
 import { vehiclesPage } from "./vehicles.js";
 
 /**
@@ -22,12 +23,14 @@ let cleanup = null;
 
 /** @type {[RegExp, Page][]} */
 const ROUTES = [
-  [/^#\/sessions$/, () => sessionsPage(main)],
+  [/^#\/sessions(?:\?(.*))?$/, (m) => sessionsPage(main, m[1] || "")],
   [/^#\/sessions\/(\d+)$/, (m) => sessionPage(main, Number(m[1]))],
   [/^#\/sessions\/(\d+)\/progress$/, (m) => progressPage(main, Number(m[1]))],
   [/^#\/sessions\/(\d+)\/results(?:\?(.*))?$/, (m) => resultsPage(main, Number(m[1]), m[2] || "")],
   [/^#\/sessions\/(\d+)\/replay$/, (m) => replayPage(main, Number(m[1]))],
   [/^#\/vehicles$/, () => vehiclesPage(main)],
+  [/^#\/sweeps$/, () => sweepsPage(main)],
+  [/^#\/sweeps\/(\d+)$/, (m) => sweepPage(main, Number(m[1]))],
 ];
 
 /**
