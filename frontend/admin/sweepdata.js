@@ -136,6 +136,9 @@ export function variantCount(sample, counts, n) {
   return sample === "lhs" ? n : n * (counts.length + 2);
 }
 
+/** What ends an unquoted CSV field: a comma, LF or CR. */
+const FIELD_END = new Set([44, 10, 13]);
+
 /**
  * Rows of CSV text (RFC 4180: quoted fields with "" for a quote, CRLF or LF line ends).
  * @param {string} text
@@ -146,32 +149,42 @@ export function parseCsv(text) {
   const rows = [];
   /** @type {string[]} */
   let row = [];
-  let field = "";
-  let quoted = false;
-  for (let i = 0; i < text.length; i++) {
-    const c = text[i];
-    if (quoted) {
-      if (c === '"' && text[i + 1] === '"') {
+  let i = 0;
+  const end = text.length;
+  while (i < end) {
+    let field = "";
+    if (text[i] === '"') {
+      i++;
+      for (;;) {
+        const quote = text.indexOf('"', i);
+        if (quote < 0) {
+          field += text.slice(i);
+          i = end;
+          break;
+        }
+        field += text.slice(i, quote);
+        i = quote + 1;
+        if (text[i] !== '"') break;
         field += '"';
         i++;
-      } else if (c === '"') quoted = false;
-      else field += c;
-    } else if (c === '"') quoted = true;
-    else if (c === ",") {
-      row.push(field);
-      field = "";
-    } else if (c === "\n" || c === "\r") {
-      if (c === "\r" && text[i + 1] === "\n") i++;
-      row.push(field);
-      rows.push(row);
-      row = [];
-      field = "";
-    } else field += c;
-  }
-  if (field !== "" || row.length) {
+      }
+    } else {
+      let j = i;
+      while (j < end && !FIELD_END.has(text.charCodeAt(j))) j++;
+      field = text.slice(i, j);
+      i = j;
+    }
     row.push(field);
+    if (text[i] === ",") {
+      i++;
+      if (i === end) row.push("");
+      continue;
+    }
     rows.push(row);
+    row = [];
+    i += text[i] === "\r" && text[i + 1] === "\n" ? 2 : 1;
   }
+  if (row.length) rows.push(row); // the text ended with a comma
   return rows;
 }
 

@@ -125,11 +125,11 @@ def test_pure_logic_of_the_sweep_page(page, live: Live) -> None:
             random: m.varyProblems(mass, { start: '600', stop: '700', count: '' }, 'lhs'),
             sobol: m.nProblem('sobol', '6'),
             variants: [m.variantCount('grid', [3, 2], 0), m.variantCount('sobol', [3, 2], 8)],
-            csv: m.parseCsv(csv),
+            csv: csv.map((text) => m.parseCsv(text)),
             left: m.secondsLeft({ t: 0, p: 0.1 }, { t: 10000, p: 0.6 }),
           };
         }""",
-        'a,b\n1,"x, ""y"""\r\n2,\n',
+        ['a,b\n1,"x, ""y"""\r\n2,\n', '"q\nr",1\nx,'],
     )
     assert got["front"] == [0, 1, 2, 4]  # equal points both stay; a missing value never
     assert got["atBound"] == [
@@ -140,7 +140,10 @@ def test_pure_logic_of_the_sweep_page(page, live: Live) -> None:
     assert got["random"] == []
     assert "power of two" in got["sobol"] and "4 or 8" in got["sobol"]
     assert got["variants"] == [6, 32]
-    assert got["csv"] == [["a", "b"], ["1", 'x, "y"'], ["2", ""]]
+    assert got["csv"] == [
+        [["a", "b"], ["1", 'x, "y"'], ["2", ""]],
+        [["q\nr", "1"], ["x", ""]],
+    ]
     assert got["left"] == pytest.approx(8.0)
 
 
