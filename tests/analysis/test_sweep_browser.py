@@ -88,6 +88,21 @@ def _front(points: list[tuple[int, float, float]]) -> list[int]:
     ]
 
 
+def _wait_picked(page: Any, variants: list[int]) -> None:
+    """Until both figures highlight exactly ``variants`` as picked (they redraw on a pick)."""
+    page.wait_for_function(
+        """(want) => {
+          const ids = (trace) => trace ? [...new Set(trace.customdata.filter((c) => c !== null)
+            .map((c) => Array.isArray(c) ? c[0] : c))].sort((a, b) => a - b) : [];
+          const scatter = document.getElementById('sweep-pareto-plot').data;
+          const lines = document.getElementById('sweep-parallel-plot').data;
+          const same = (got) => JSON.stringify(got) === JSON.stringify(want);
+          return same(ids(scatter[3])) && same(ids(lines.find((t) => t.name === 'picked')));
+        }""",
+        arg=sorted(variants),
+    )
+
+
 def _click_point(page: Any, plot: str, variant: int) -> None:
     """A real mouse click on ``variant``'s marker in the first trace of ``plot``."""
     page.eval_on_selector(f"#{plot}", "el => el.scrollIntoView({block: 'center'})")
@@ -104,7 +119,15 @@ def _click_point(page: Any, plot: str, variant: int) -> None:
         [plot, variant],
     )
     page.mouse.move(where["x"], where["y"])
-    page.mouse.click(where["x"], where["y"])
+    page.wait_for_function(  # plotly.js found the point under the pointer before the click
+        """([plot, variant]) => {
+          const hover = document.getElementById(plot)._hoverdata;
+          return Boolean(hover && hover.length && hover[0].customdata === variant);
+        }""",
+        arg=[plot, variant],
+    )
+    page.mouse.down()
+    page.mouse.up()
 
 
 def test_pure_logic_of_the_sweep_page(page, live: Live) -> None:
@@ -213,8 +236,9 @@ def test_define_watch_explore_save_and_delete_a_sweep(page, live: Live) -> None:
     polls: list[str] = []
     path = f"/api/sweeps/{sweep_id}"
     page.on("request", lambda r: polls.append(r.url) if r.url.endswith(path) else None)
-    page.wait_for_function(
-        "() => (document.getElementById('sweep-pareto-plot') || {}).data !== undefined",
+    page.wait_for_function(  # the three figures drawn (each on its own once plotly.js is in)
+        """() => ['sweep-pareto-plot', 'sweep-parallel-plot', 'sweep-sensitivity-plot']
+          .every((id) => (document.getElementById(id) || {}).data !== undefined)""",
         timeout=SWEEP_TIMEOUT_MS,
     )
     polls.clear()  # from here on the page asks for the sweep no more
@@ -293,11 +317,11 @@ def test_define_watch_explore_save_and_delete_a_sweep(page, live: Live) -> None:
     clicked = alone[-1]
     ticked = next(i for i in range(6) if i != clicked)
     page.check(f"#sweep-variants input.pick[data-variant='{ticked}']")
+    _wait_picked(page, [ticked])  # redrawn before the click is aimed at it
     _click_point(page, "sweep-pareto-plot", clicked)
     chosen = sorted([ticked, clicked])
-    page.wait_for_function(
-        "() => document.getElementById('sweep-picked').textContent.startsWith('2 picked')"
-    )
+    _wait_picked(page, chosen)
+    assert page.inner_text("#sweep-picked") == f"2 picked: variants {chosen[0]}, {chosen[1]}"
     assert page.is_checked(f"#sweep-variants input.pick[data-variant='{clicked}']")
     picked = page.evaluate(TRACES, "sweep-pareto-plot")[3]
     assert sorted(picked["customdata"]) == chosen
