@@ -4,6 +4,8 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# pytest-xdist workers of `make test` (auto: one per core; browser tests run one at a time)
+TEST_WORKERS ?= auto
 
 .PHONY: run test lint lint-js bench install
 
@@ -26,7 +28,7 @@ test: $(STAMP) lint-js
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
 	$(PY) -m mypy
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 # the pages' ES modules: ESLint (eslint.config.js) and the JSDoc type check (frontend/tsconfig.json)
 lint-js: $(STAMP)

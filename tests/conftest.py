@@ -4,6 +4,11 @@ Browser tests take the ``chromium_executable`` fixture (Debian's Chromium at /us
 driven by Playwright). Where Chromium is missing they are skipped, and the session ends with a
 banner saying so; with ``STUDIO_REQUIRE_BROWSER=1`` (set by ``.ci/run``) a missing browser is a
 failure instead. Hypothesis runs without its per-example deadline (the ``studio`` profile).
+
+`make test` runs the suite on pytest-xdist's workers (``--dist loadgroup``): every test gets an
+``xdist_group``, its module's (a module's tests and module-scoped fixtures stay on one worker),
+except the browser tests, which are one group of their own: one after another on one worker,
+so two headless Chromiums never render (in software) at the same time.
 """
 
 from __future__ import annotations
@@ -60,6 +65,13 @@ def browser(chromium_executable: str):
         )
         yield b
         b.close()
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            group = "browser" if item.get_closest_marker("browser") else item.nodeid.split("::")[0]
+            item.add_marker(pytest.mark.xdist_group(group))
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
