@@ -269,7 +269,10 @@ def test_define_watch_explore_save_and_delete_a_sweep(page, live: Live) -> None:
     assert scatter[0]["customdata"] == [0, 1, 2, 3, 4, 5]
     assert scatter[0]["x"] == pytest.approx(list(table[f"score.{x_name}"]))
     assert scatter[0]["y"] == pytest.approx(list(table[f"score.{y_name}"]))
-    points = [(int(i), r[f"score.{x_name}"], r[f"score.{y_name}"]) for i, r in table.iterrows()]
+    points = [
+        (i, r[f"score.{x_name}"], r[f"score.{y_name}"])
+        for i, r in zip(table.index.tolist(), table.to_dict("records"), strict=True)
+    ]
     assert sorted(scatter[1]["customdata"]) == _front(points)
     assert sorted(scatter[2]["customdata"]) == sweep["pareto"]["variants"]
     assert scatter[3]["customdata"] == []
@@ -310,8 +313,8 @@ def test_define_watch_explore_save_and_delete_a_sweep(page, live: Live) -> None:
     # pick two rows: a check box in the table and a click in the Pareto scatter
     counts = table.groupby([f"score.{x_name}", f"score.{y_name}"]).size()
     alone = [
-        int(i)
-        for i, r in table.iterrows()
+        i
+        for i, r in zip(table.index.tolist(), table.to_dict("records"), strict=True)
         if counts[(r[f"score.{x_name}"], r[f"score.{y_name}"])] == 1
     ]
     clicked = alone[-1]
