@@ -18,6 +18,9 @@ If the sampling rate is too low for a cutoff, the cutoff is lowered to 0.45 x th
 
 from __future__ import annotations
 
+import functools
+from typing import Literal
+
 import numpy as np
 from scipy import signal
 
@@ -55,6 +58,32 @@ def _cutoff(cutoff_hz: float, dt_s: float) -> float:
     return min(cutoff_hz, 0.45 / dt_s)
 
 
+@functools.lru_cache(maxsize=64)
+def _butter_sos(
+    order: int, band_hz: float | tuple[float, float], btype: Literal["low", "band"], fs_hz: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A Butterworth design in second-order sections and the sections' steady-state initial
+    conditions for a unit step (``sosfilt_zi``), computed once per design (both read-only)."""
+    sos = signal.butter(order, band_hz, btype=btype, fs=fs_hz, output="sos")
+    zi = signal.sosfilt_zi(sos)
+    sos.flags.writeable = zi.flags.writeable = False
+    return sos, zi
+
+
+def _filtfilt(design: tuple[np.ndarray, np.ndarray], x: np.ndarray) -> np.ndarray:
+    """Zero-phase filtering as ``scipy.signal.sosfiltfilt(sos, x)`` with its default odd
+    extension, the padding 3 x (2 x sections + 1) samples (at most ``len(x) - 1``)."""
+    sos, zi = np.array(design[0]), design[1]  # sosfilt wants a writable copy of the sections
+    pad = min(3 * (2 * len(sos) + 1), x.size - 1)
+    ext = x
+    if pad > 0:  # odd extension: the signal mirrored about its end points
+        ext = np.concatenate((2 * x[0] - x[pad:0:-1], x, 2 * x[-1] - x[-2 : -(pad + 2) : -1]))
+    y = signal.sosfilt(sos, ext, zi=zi * ext[0])[0]
+    y = signal.sosfilt(sos, y[::-1], zi=zi * y[-1])[0][::-1]
+    out: np.ndarray = y[pad : y.size - pad]
+    return out
+
+
 def lowpass(x: np.ndarray, dt_s: float, cutoff_hz: float, order: int = FILTER_ORDER) -> np.ndarray:
     """Zero-phase Butterworth low-pass (``sosfiltfilt``) of ``x`` sampled every ``dt_s`` seconds.
 
@@ -62,8 +91,7 @@ def lowpass(x: np.ndarray, dt_s: float, cutoff_hz: float, order: int = FILTER_OR
     and has twice the order); it is lowered to 0.45/``dt_s`` if above that.
     """
     x = np.asarray(x, dtype=float)
-    sos = signal.butter(order, _cutoff(cutoff_hz, dt_s), btype="low", fs=1.0 / dt_s, output="sos")
-    return signal.sosfiltfilt(sos, x, padlen=min(3 * (2 * len(sos) + 1), x.size - 1))
+    return _filtfilt(_butter_sos(order, _cutoff(cutoff_hz, dt_s), "low", 1.0 / dt_s), x)
 
 
 def bandpass(
@@ -72,8 +100,7 @@ def bandpass(
     """Zero-phase Butterworth band-pass (``sosfiltfilt``) between ``low_hz`` and ``high_hz``."""
     x = np.asarray(x, dtype=float)
     band = (low_hz, _cutoff(high_hz, dt_s))
-    sos = signal.butter(order, band, btype="band", fs=1.0 / dt_s, output="sos")
-    return signal.sosfiltfilt(sos, x, padlen=min(3 * (2 * len(sos) + 1), x.size - 1))
+    return _filtfilt(_butter_sos(order, band, "band", 1.0 / dt_s), x)
 
 
 def jerk_mps3(
