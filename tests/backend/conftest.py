@@ -4,10 +4,17 @@ the app on it, an admin client and helpers to set up sessions.
 ``STUDIO_TEST_POSTGRES_URL`` names a PostgreSQL server; each test gets a fresh database on it.
 With ``STUDIO_REQUIRE_POSTGRES=1`` a missing or unreachable server fails the PostgreSQL tests
 instead of skipping them.
+
+``database_url`` is an empty database (the migration tests start there); the app's
+``settings`` get a fresh database already migrated to head: a copy of a template the test
+process migrated once (a copied SQLite file; ``CREATE DATABASE … TEMPLATE`` on PostgreSQL), so
+each test does not run every migration again. The app then finds it at head, as on any
+restart.
 """
 
 from __future__ import annotations
 
+import shutil
 import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -21,6 +28,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from sqlalchemy.engine import make_url
 
 from backend.app import create_app
+from backend.db import Database
 from backend.settings import Settings
 
 ADMIN_TOKEN = "test-admin-token-0123456789abcdef"
@@ -47,18 +55,25 @@ def bearer(token: str) -> dict[str, str]:
     return {"Authorization": f"Bearer {token}"}
 
 
-def _postgres_database() -> Iterator[str]:
-    """A fresh, empty database on the configured server; dropped afterwards."""
+def _postgres_admin() -> tuple[Any, str]:
+    """The configured server's URL and the DSN of its maintenance database (or skip/fail)."""
     if not ENV.test_postgres_url:
         if ENV.require_postgres:
             pytest.fail("STUDIO_REQUIRE_POSTGRES=1 but STUDIO_TEST_POSTGRES_URL is not set")
         pytest.skip("STUDIO_TEST_POSTGRES_URL not set")
     url = make_url(ENV.test_postgres_url)
-    admin_dsn = url.set(drivername="postgresql").render_as_string(hide_password=False)
+    return url, url.set(drivername="postgresql").render_as_string(hide_password=False)
+
+
+def _postgres_database(template: str | None = None) -> Iterator[str]:
+    """A fresh database on the configured server (empty, or a copy of ``template``); dropped
+    afterwards."""
+    url, admin_dsn = _postgres_admin()
     name = f"studio_test_{uuid.uuid4().hex[:12]}"
+    create = f'CREATE DATABASE "{name}"' + (f' TEMPLATE "{template}"' if template else "")
     try:
         with psycopg.connect(admin_dsn, autocommit=True, connect_timeout=5) as conn:
-            conn.execute(f'CREATE DATABASE "{name}"')
+            conn.execute(create)
     except psycopg.OperationalError as exc:
         if ENV.require_postgres:
             pytest.fail(f"PostgreSQL at {ENV.test_postgres_url} is unreachable: {exc}")
@@ -70,9 +85,10 @@ def _postgres_database() -> Iterator[str]:
             conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
-@pytest.fixture(
-    params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)],
-)
+DATABASES = ["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)]
+
+
+@pytest.fixture(params=DATABASES)
 def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
     """A real, empty database: a SQLite file, then (if configured) a PostgreSQL database."""
     if request.param == "sqlite":
@@ -81,11 +97,53 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str
         yield from _postgres_database()
 
 
+def _migrate(url: str) -> None:
+    database = Database(url)
+    try:
+        database.migrate()
+    finally:
+        database.dispose()  # SQLite: the last connection closed checkpoints the WAL into the file
+
+
+@pytest.fixture(scope="session")
+def _sqlite_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A SQLite file migrated to head, once per test process."""
+    path = tmp_path_factory.mktemp("template") / "evaluations.db"
+    _migrate(f"sqlite:///{path}")
+    assert not path.with_name(path.name + "-wal").exists(), "the template's WAL was left over"
+    return path
+
+
+@pytest.fixture(scope="session")
+def _postgres_template() -> Iterator[str]:
+    """The name of a PostgreSQL database migrated to head, once per test process."""
+    database = _postgres_database()
+    url = next(database)
+    _migrate(url)
+    try:
+        yield str(make_url(url).database)
+    finally:
+        database.close()
+
+
+@pytest.fixture(params=DATABASES)
+def migrated_database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
+    """A real database at the migrations' head: a copy of the SQLite template, then (if
+    configured) a PostgreSQL database made from the PostgreSQL template."""
+    if request.param == "sqlite":
+        path = tmp_path / "evaluations.db"
+        shutil.copyfile(request.getfixturevalue("_sqlite_template"), path)
+        yield f"sqlite:///{path}"
+    else:
+        yield from _postgres_database(request.getfixturevalue("_postgres_template"))
+
+
 @pytest.fixture
-def settings(database_url: str, tmp_path: Path) -> Settings:
-    """Settings for an isolated studio: own database, trace directory, no frontend."""
+def settings(migrated_database_url: str, tmp_path: Path) -> Settings:
+    """Settings for an isolated studio: own database (migrated), trace directory, no
+    frontend."""
     return Settings(
-        database_url=database_url,
+        database_url=migrated_database_url,
         admin_token=SecretStr(ADMIN_TOKEN),
         public_url="http://studio.test",
         allowed_hosts=TEST_HOSTS,
