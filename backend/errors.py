@@ -15,6 +15,7 @@ OpenAPI schema.
 
 from __future__ import annotations
 
+import copy
 import logging
 import re
 import uuid
@@ -22,6 +23,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from fastapi import FastAPI, Request
+from fastapi.routing import APIRoute
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from fastapi.utils import is_body_allowed_for_status_code
@@ -233,4 +235,30 @@ def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(FieldError, _field_error_handler)
     app.add_exception_handler(StarletteHTTPException, _http_error_handler)
     generate = app.openapi
-    app.openapi = lambda: document_errors(generate())  # type: ignore[method-assign]
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            key = _schema_key(app)
+            if key not in _SCHEMAS:
+                _SCHEMAS[key] = document_errors(generate())
+            app.openapi_schema = copy.deepcopy(_SCHEMAS[key])
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
+_SCHEMAS: dict[tuple[Any, ...], dict[str, Any]] = {}
+"""The OpenAPI schemas built in this process, by :func:`_schema_key`: building one takes about
+half a second, and every app of the same routes has the same schema (a process that creates
+many apps, like the test suite, builds it once)."""
+
+
+def _schema_key(app: FastAPI) -> tuple[Any, ...]:
+    """What an app's OpenAPI schema is made of: its metadata and every documented route (path,
+    methods, endpoint function, response model, status code)."""
+    routes = tuple(
+        (r.path, frozenset(r.methods), r.endpoint, r.response_model, r.status_code)
+        for r in app.routes
+        if isinstance(r, APIRoute) and r.include_in_schema
+    )
+    return (app.title, app.version, app.summary, app.openapi_version, routes)
