@@ -23,9 +23,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from fastapi import FastAPI, Request
-from fastapi.routing import APIRoute
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from fastapi.routing import APIRoute
 from fastapi.utils import is_body_allowed_for_status_code
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -257,7 +257,7 @@ def _schema_key(app: FastAPI) -> tuple[Any, ...]:
     """What an app's OpenAPI schema is made of: its metadata and every documented route (path,
     methods, endpoint function, response model, status code)."""
     routes = tuple(
-        (r.path, frozenset(r.methods), r.endpoint, r.response_model, r.status_code)
+        (r.path, frozenset(r.methods or ()), r.endpoint, r.response_model, r.status_code)
         for r in app.routes
         if isinstance(r, APIRoute) and r.include_in_schema
     )

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import shutil
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -65,7 +65,7 @@ def _postgres_admin() -> tuple[Any, str]:
     return url, url.set(drivername="postgresql").render_as_string(hide_password=False)
 
 
-def _postgres_database(template: str | None = None) -> Iterator[str]:
+def _postgres_database(template: str | None = None) -> Generator[str]:
     """A fresh database on the configured server (empty, or a copy of ``template``); dropped
     afterwards."""
     url, admin_dsn = _postgres_admin()
