@@ -19,6 +19,9 @@ from tests.live import Live, live_studio
 
 # The backend tests' database fixtures (SQLite file; PostgreSQL when configured), reused.
 database_url = backend_fixtures.database_url
+migrated_database_url = backend_fixtures.migrated_database_url
+_sqlite_template = backend_fixtures._sqlite_template
+_postgres_template = backend_fixtures._postgres_template
 settings = backend_fixtures.settings
 client = backend_fixtures.client
 
