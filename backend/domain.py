@@ -26,6 +26,31 @@ SESSION_TRANSITIONS: dict[SessionStatus, frozenset[SessionStatus]] = {
 """Target status -> the statuses a session may reach it from (a draft is never re-entered)."""
 
 
+class SessionKind(StrEnum):
+    """What a session asks its evaluators: 1–7 scores, a difference test between two vehicles,
+    or an adaptive threshold of one parameter."""
+
+    RATING = "rating"
+    """every vehicle × condition driven and scored on the 1–7 scale (``replicates`` times)"""
+    TRIANGLE = "triangle"
+    """ISO 4120: three drives, two of the same vehicle; which one is different?"""
+    DUO_TRIO = "duo_trio"
+    """a reference drive, then two; which of the two is the reference's vehicle?"""
+    PAIRED = "paired"
+    """two drives, one per vehicle; which has more of the attribute (directional 2-AFC)?"""
+    STAIRCASE = "staircase"
+    """pairs of a standard and a comparison drive, the comparison's parameter set by a weighted
+    up-down staircase; which has more of the attribute?"""
+
+
+SET_KINDS = frozenset(
+    {SessionKind.TRIANGLE, SessionKind.DUO_TRIO, SessionKind.PAIRED, SessionKind.STAIRCASE}
+)
+"""Kinds whose drives come in sets answered with a choice instead of scores."""
+DIFFERENCE_KINDS = frozenset({SessionKind.TRIANGLE, SessionKind.DUO_TRIO, SessionKind.PAIRED})
+"""Kinds that compare exactly two vehicles (the difference tests)."""
+
+
 class SocketCutoff(StrEnum):
     """Why the server ends an evaluator's live drive sockets (the drive manager's close)."""
 
@@ -49,10 +74,11 @@ ACTIVE_RUN_STATUSES = (RunStatus.QUEUED, RunStatus.RUNNING)
 
 
 class TrialState(StrEnum):
-    """How far one evaluator got with one trial (variant × condition)."""
+    """How far one evaluator got with one trial (variant × condition × replicate, or one drive
+    of a set)."""
 
     SCORED = "scored"
-    """every indicator of the condition has a score"""
+    """every indicator of the condition has a score (a drive of a set: the set is answered)"""
     PARTIAL = "partial"
     """some indicators are scored"""
     DRIVEN = "driven"

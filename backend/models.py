@@ -35,7 +35,7 @@ from sqlalchemy import (
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-from backend.domain import MetricSource, RunStatus, SessionStatus, sql_in
+from backend.domain import MetricSource, RunStatus, SessionKind, SessionStatus, sql_in
 
 NAMING = {
     "ix": "ix_%(column_0_label)s",
@@ -138,17 +138,24 @@ class EvaluationSession(Base):
     (acceleration, jerk, motor torque, fuel cell and battery power, their charts); off, they see
     what a driver sees: the speedometer and their pedals. ``cues`` is the session's cue profile
     (:class:`backend.schemas.cues.CueProfile` as a dict; None: no cues), the same for every
-    evaluator; it cannot change once a trial of the session was driven.
+    evaluator; it cannot change once a trial of the session was driven. ``kind`` says what the
+    evaluators do (:class:`~backend.domain.SessionKind`): score every trial ``replicates``
+    times (1–3), or answer sets of drives (:class:`TrialSet`); ``design`` holds the kind's
+    settings (the attribute asked about, the staircase's parameter and step rule) as the API
+    took them.
 
     ``all_variants`` are the session's vehicles: the compared ones (:attr:`variants`, blind
     labels) and at most one reference vehicle (:attr:`reference_variant`, labelled
-    "Reference", never blinded), driven first in every condition. ``score_reference`` says
-    whether the evaluators score the reference too (else its trials are drive-only).
+    "Reference", never blinded), driven first in every condition (of a rating session only).
+    ``score_reference`` says whether the evaluators score the reference too (else its trials
+    are drive-only).
     """
 
     __tablename__ = "evaluation_sessions"
     __table_args__ = (
         CheckConstraint(sql_in("status", SessionStatus), name="status"),
+        CheckConstraint(sql_in("kind", SessionKind), name="kind"),
+        CheckConstraint("replicates BETWEEN 1 AND 3", name="replicates"),
         NEVER_REUSE_IDS,
     )
 
@@ -167,6 +174,11 @@ class EvaluationSession(Base):
     )
     cues: Mapped[dict[str, Any] | None] = mapped_column()
     score_reference: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+    kind: Mapped[SessionKind] = mapped_column(
+        EnumString(SessionKind), default=SessionKind.RATING, server_default=SessionKind.RATING.value
+    )
+    replicates: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
+    design: Mapped[dict[str, Any] | None] = mapped_column()
     seed: Mapped[int] = mapped_column(BigInteger)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow, onupdate=utcnow)
@@ -286,6 +298,51 @@ class Evaluator(Base):
         cascade="all, delete-orphan",
         passive_deletes=True,
     )
+    sets: Mapped[list[TrialSet]] = relationship(
+        back_populates="evaluator",
+        order_by="TrialSet.position",
+        cascade="all, delete-orphan",
+        passive_deletes=True,
+    )
+
+
+class TrialSet(Base):
+    """One evaluator's set of drives answered with one choice: a triangle, duo–trio or paired
+    comparison of the session's two vehicles in one condition, or one standard + comparison
+    pair of a staircase.
+
+    ``order`` is the serving order of the set's drives (its trials' ``slot`` 0, 1, …): ``A``
+    and ``B`` the session's first and second vehicle (difference tests), ``S`` the standard
+    and ``C`` the comparison (staircase). ``correct`` is the slot of the right answer (the odd
+    drive; the sample matching the reference; the drive expected to have more of the
+    attribute: vehicle B, or the comparison). ``level`` and ``value`` are the staircase's
+    level (0–1) and the comparison's parameter value. ``answer`` is the slot the evaluator
+    chose; answers are final.
+    """
+
+    __tablename__ = "trial_sets"
+    __table_args__ = (UniqueConstraint("evaluator_id", "position"), NEVER_REUSE_IDS)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    evaluator_id: Mapped[int] = mapped_column(
+        ForeignKey("evaluators.id", ondelete="CASCADE"), index=True
+    )
+    position: Mapped[int] = mapped_column(Integer)
+    condition_id: Mapped[str] = mapped_column(String(64))
+    replicate: Mapped[int] = mapped_column(Integer, default=1)
+    order: Mapped[str] = mapped_column(String(8))
+    correct: Mapped[int] = mapped_column(Integer)
+    level: Mapped[float | None] = mapped_column(Float)
+    value: Mapped[float | None] = mapped_column(Float)
+    answer: Mapped[int | None] = mapped_column(Integer)
+    is_correct: Mapped[bool | None] = mapped_column(Boolean)
+    answered_at: Mapped[datetime | None] = mapped_column()
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+    evaluator: Mapped[Evaluator] = relationship(back_populates="sets")
+    trials: Mapped[list[Trial]] = relationship(
+        back_populates="trial_set", order_by="Trial.slot", passive_deletes=True
+    )
 
 
 class Trial(Base):
@@ -303,11 +360,23 @@ class Trial(Base):
     with and the cues its page reported active (``{"profile", "active"}``; None: no cue
     profile), ``photon_latency`` what the page measured (pedal-to-photon p50/p99, sound and
     rumble lag, camera update rate; :class:`backend.schemas.cues.PhotonLatency`).
+    ``replicate`` numbers the repetitions of the same vehicle × condition (1..the session's
+    ``replicates``; a set's drives carry their set's replicate, a staircase's pairs are
+    numbered 1, 2, …). A drive of a set (``set_id``) has its ``slot`` in the set (0-based:
+    "Drive 1" is slot 0); ``overrides`` are parameter overrides applied on top of the session
+    variant's for this drive (a staircase's standard and comparison).
     """
 
     __tablename__ = "trials"
     __table_args__ = (
-        UniqueConstraint("evaluator_id", "session_variant_id", "condition_id"),
+        UniqueConstraint(
+            "evaluator_id",
+            "session_variant_id",
+            "condition_id",
+            "replicate",
+            "slot",
+            name="uq_trials_identity",
+        ),
         UniqueConstraint("evaluator_id", "position"),
         NEVER_REUSE_IDS,
     )
@@ -331,9 +400,16 @@ class Trial(Base):
     drive_number: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
     cues: Mapped[dict[str, Any] | None] = mapped_column()
     photon_latency: Mapped[dict[str, Any] | None] = mapped_column()
+    replicate: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
+    set_id: Mapped[int | None] = mapped_column(
+        ForeignKey("trial_sets.id", ondelete="CASCADE"), index=True
+    )
+    slot: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    overrides: Mapped[dict[str, Any] | None] = mapped_column()
 
     evaluator: Mapped[Evaluator] = relationship(back_populates="trials")
     session_variant: Mapped[SessionVariant] = relationship(lazy="joined")
+    trial_set: Mapped[TrialSet | None] = relationship(back_populates="trials")
     scores: Mapped[list[Score]] = relationship(
         back_populates="trial", cascade="all, delete-orphan", passive_deletes=True
     )

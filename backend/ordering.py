@@ -10,6 +10,17 @@ other variant; each evaluator's orders also alternate from condition to conditio
 reference vehicle (:data:`REFERENCE_LABEL`) comes first in every condition's block, before the
 counterbalanced variants, so each evaluator drives it just before the vehicles they compare
 with it.
+
+Replicates (:func:`replicated_order`): a session may have every vehicle × condition driven r
+times. The order is r rounds, each a complete order as above (the conditions shuffled anew,
+the Latin-square rows shifted by the round), so the replicates of a trial lie a round apart;
+where a round would begin with the trial the previous one ended with, its first two
+conditions are swapped (or, with a single condition, the previous row is used again), so no
+trial is ever followed by its own replicate. With a reference, every condition's block in
+every round starts with the reference (its trials carry the round's replicate number), so
+the reference is driven again just before the vehicles each time a condition comes up; the
+reference then always stands between two rounds' blocks of one condition, and a vehicle is
+never followed by its own replicate.
 """
 
 from __future__ import annotations
@@ -56,16 +67,50 @@ def trial_order(
     With ``reference`` each condition's block starts with the reference vehicle, variant index
     ``n_variants``; the variants follow in the same counterbalanced order as without it.
     """
+    return [
+        (variant, condition)
+        for variant, condition, _ in replicated_order(
+            seed, evaluator_position, n_variants, condition_ids, 1, reference
+        )
+    ]
+
+
+def replicated_order(
+    seed: int,
+    evaluator_position: int,
+    n_variants: int,
+    condition_ids: list[str],
+    replicates: int,
+    reference: bool = False,
+) -> list[tuple[int, str, int]]:
+    """The ordered ``(variant index, condition id, replicate)`` triples one evaluator drives:
+    ``replicates`` rounds of every variant × condition (module docstring). The first round is
+    :func:`trial_order`'s order. With ``reference`` every condition's block of every round
+    starts with the reference, variant index ``n_variants``, numbered with the round.
+    ``ValueError`` when a single variant × condition is to be replicated without a reference
+    (its replicates could only follow each other)."""
+    if replicates < 1:
+        raise ValueError("replicates must be >= 1")
+    if replicates > 1 and not reference and n_variants * len(condition_ids) < 2:
+        raise ValueError("one vehicle in one condition: its replicates would follow each other")
     rng = random.Random(f"{seed}:{evaluator_position}")
-    indices = list(range(len(condition_ids)))
-    rng.shuffle(indices)
     rows = williams_rows(n_variants)
-    order: list[tuple[int, str]] = []
-    for index in indices:
-        row = rows[(evaluator_position + index) % len(rows)]
-        if reference:
-            order.append((n_variants, condition_ids[index]))
-        order.extend((variant, condition_ids[index]) for variant in row)
+    order: list[tuple[int, str, int]] = []
+    for round_index in range(replicates):
+        indices = list(range(len(condition_ids)))
+        rng.shuffle(indices)
+        last = order[-1] if order else None
+        if last is not None and len(indices) > 1 and condition_ids[indices[0]] == last[1]:
+            indices[0], indices[1] = indices[1], indices[0]
+        for k, index in enumerate(indices):
+            row = rows[(evaluator_position + index + round_index) % len(rows)]
+            if reference:
+                # the reference opens the block: no variant follows its own replicate
+                order.append((n_variants, condition_ids[index], round_index + 1))
+            elif k == 0 and last is not None and (row[0], condition_ids[index]) == last[:2]:
+                # a single condition: start this round with another vehicle than the last
+                row = next(r for r in rows if r[0] != last[0])
+            order.extend((variant, condition_ids[index], round_index + 1) for variant in row)
     return order
 
 

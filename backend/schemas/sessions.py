@@ -22,6 +22,7 @@ from backend.schemas.base import (
     ShortText,
     Text,
     VehicleRef,
+    int_range,
 )
 from backend.schemas.catalog import ConditionOut, ScaleOut
 from backend.schemas.cues import CueProfile
@@ -29,6 +30,9 @@ from backend.schemas.cues import CueProfile
 MAX_SESSION_VARIANTS = 8
 MAX_EVALUATORS = 64
 DEFAULT_EVALUATORS = 8
+MAX_REPLICATES = 3
+
+Replicates = int_range(1, MAX_REPLICATES)
 
 
 # --- sessions -----------------------------------------------------------------------------
@@ -84,6 +88,11 @@ class SessionCreate(RequestModel):
         description="the evaluators score the reference too (default: its trials are "
         "drive-only: they do not count toward completeness and scoring them is a 409)",
     )
+    replicates: Replicates = Field(
+        default=1,
+        description="how many times each evaluator drives and scores every trial (1–3); the "
+        "replicates are spread through the randomized order, never back to back",
+    )
     seed: Seed | None = Field(default=None, description="order seed; default: random")
 
 
@@ -127,6 +136,7 @@ class SessionOut(BaseModel):
     allow_scoring_without_drive: bool
     cues: CueProfile | None = Field(description="the session's cue profile (null: no cues)")
     score_reference: bool = Field(description="the reference's trials are scored too")
+    replicates: int
     seed: int
     created_at: datetime
     updated_at: datetime
@@ -169,6 +179,7 @@ class ProgressColumn(BaseModel):
         default=True,
         description="its trials take scores (false: a drive-only reference, not counted)",
     )
+    replicate: int = Field(default=1, description="which repetition (1..the session's replicates)")
 
 
 class ProgressOut(BaseModel):
@@ -210,6 +221,9 @@ class ScoreOut(BaseModel):
     session_variant_id: int
     label: str
     condition: str
+    replicate: int | None = Field(
+        default=None, description="the trial's repetition (admin only; null for evaluators)"
+    )
     category: str
     indicator: str
     score: int
@@ -239,6 +253,10 @@ class TrialOut(BaseModel):
     vehicle_label: str
     vehicle_name: str | None
     condition: ConditionOut
+    replicate: int | None = Field(
+        description="the repetition of this vehicle × condition (admin only: evaluators see "
+        "replicates as separate trials, null)"
+    )
     started_at: datetime | None
     finished_at: datetime | None
     lateness: dict[str, Any] | None

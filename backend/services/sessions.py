@@ -44,7 +44,7 @@ from backend.models import (
     Trial,
     utcnow,
 )
-from backend.ordering import REFERENCE_LABEL, blind_labels, trial_order
+from backend.ordering import REFERENCE_LABEL, blind_labels, replicated_order
 from backend.schemas import (
     DEFAULT_EVALUATORS,
     CategoryMeanOut,
@@ -90,6 +90,7 @@ SCORE_COLUMNS = [
     "label",
     "variant",
     "condition",
+    "replicate",
     "category",
     "indicator",
     "score",
@@ -157,12 +158,15 @@ def load_score_matrix(
     db: Session, session: EvaluationSession, include_nonconforming: bool = False
 ) -> ScoreMatrix:
     """The session's current scores as cells × evaluators (one query), without those of
-    drives that did not follow their condition unless ``include_nonconforming``."""
+    drives that did not follow their condition unless ``include_nonconforming``. With
+    replicates, an evaluator's value of a cell is the mean of their replicates' scores (so a
+    cell's n counts evaluators)."""
     cells = session_cells(session)
     evaluator_ids = [e.id for e in session.evaluators]
     column = {e: j for j, e in enumerate(evaluator_ids)}
     row_of = {(c.variant, c.condition, c.indicator): i for i, c in enumerate(cells)}
-    matrix = np.full((len(cells), len(evaluator_ids)), np.nan)
+    total = np.zeros((len(cells), len(evaluator_ids)))
+    count = np.zeros((len(cells), len(evaluator_ids)))
     query = (
         select(
             Trial.evaluator_id,
@@ -178,7 +182,9 @@ def load_score_matrix(
     for evaluator_id, variant_id, condition_id, indicator, value in db.execute(query):
         row = row_of.get((variant_id, condition_id, indicator))
         if row is not None:
-            matrix[row, column[evaluator_id]] = value
+            total[row, column[evaluator_id]] += value
+            count[row, column[evaluator_id]] += 1
+    matrix = np.divide(total, count, out=np.full(total.shape, np.nan), where=count > 0)
     return ScoreMatrix(cells, evaluator_ids, matrix)
 
 
@@ -189,6 +195,7 @@ class _TrialRow(NamedTuple):
     evaluator_id: int
     session_variant_id: int
     condition_id: str
+    replicate: int
     finished_at: datetime | None
     n_scores: int
 
@@ -201,6 +208,7 @@ def _trial_rows(db: Session, session_id: int) -> list[_TrialRow]:
             Trial.evaluator_id,
             Trial.session_variant_id,
             Trial.condition_id,
+            Trial.replicate,
             Trial.finished_at,
             func.count(Score.id),
         )
@@ -272,6 +280,7 @@ def session_out(db: Session, session: EvaluationSession) -> SessionOut:
         allow_scoring_without_drive=session.allow_scoring_without_drive,
         cues=CueProfile.model_validate(session.cues) if session.cues is not None else None,
         score_reference=session.score_reference,
+        replicates=session.replicates,
         seed=session.seed,
         created_at=session.created_at,
         updated_at=session.updated_at,
@@ -303,6 +312,7 @@ def _trial_out(
         vehicle_label=vehicle.label,
         vehicle_name=vehicle.name,
         condition=condition_out(condition),
+        replicate=trial.replicate if principal.is_admin else None,
         started_at=trial.started_at,
         finished_at=trial.finished_at,
         lateness=trial.lateness,
@@ -323,9 +333,14 @@ def _trial_out(
     )
 
 
-def score_out(score: Score | ScoreHistory, trial: Trial, vehicle: VisibleVehicle) -> ScoreOut:
+def score_out(
+    score: Score | ScoreHistory,
+    trial: Trial,
+    vehicle: VisibleVehicle,
+    admin: bool = False,
+) -> ScoreOut:
     """A stored score (current, or of an earlier drive) with its trial's context (its vehicle
-    as the caller may see it)."""
+    as the caller may see it; its replicate for the ``admin`` only)."""
     return ScoreOut(
         id=score.id,
         trial_id=trial.id,
@@ -333,6 +348,7 @@ def score_out(score: Score | ScoreHistory, trial: Trial, vehicle: VisibleVehicle
         session_variant_id=trial.session_variant_id,
         label=vehicle.label,
         condition=trial.condition_id,
+        replicate=trial.replicate if admin else None,
         category=CONDITIONS[trial.condition_id].category,
         indicator=score.indicator,
         score=score.value,
@@ -374,6 +390,12 @@ def create_session(db: Session, body: SessionCreate, base_url: str) -> SessionCr
             )
     elif body.score_reference:
         raise FieldError("score_reference", "needs a reference vehicle (reference)")
+    if body.replicates > 1 and reference is None and len(specs) * len(condition_ids) < 2:
+        raise FieldError(
+            "replicates",
+            "one vehicle in one condition: its replicates could only be driven back to back; "
+            "add a vehicle, a condition or a reference, or use replicates 1",
+        )
     seed = body.seed if body.seed is not None else secrets.randbelow(2**53)
     labels = blind_labels(seed, len(specs))
     session = EvaluationSession(
@@ -385,6 +407,7 @@ def create_session(db: Session, body: SessionCreate, base_url: str) -> SessionCr
         allow_scoring_without_drive=body.allow_scoring_without_drive,
         cues=body.cues.model_dump() if body.cues is not None else None,
         score_reference=body.score_reference,
+        replicates=body.replicates,
         seed=seed,
     )
     session.all_variants = [
@@ -422,10 +445,12 @@ def create_session(db: Session, body: SessionCreate, base_url: str) -> SessionCr
             gender=member.gender,
             token_hash=hash_token(token),
         )
-        order = trial_order(seed, position, len(specs), condition_ids, reference is not None)
+        order = replicated_order(
+            seed, position, len(specs), condition_ids, body.replicates, reference is not None
+        )
         evaluator.trials = [
-            Trial(position=k, session_variant=session.all_variants[v], condition_id=c)
-            for k, (v, c) in enumerate(order)
+            Trial(position=k, session_variant=session.all_variants[v], condition_id=c, replicate=r)
+            for k, (v, c, r) in enumerate(order)
         ]
         session.evaluators.append(evaluator)
         tokens.append(token)
@@ -514,11 +539,12 @@ def renew_invite(db: Session, session_id: int, evaluator_id: int, base_url: str)
 
 
 def progress(db: Session, session_id: int) -> ProgressOut:
-    """Evaluators × (variant × condition): each trial's :class:`~backend.domain.TrialState`;
-    a drive-only reference's columns are shown (``scored`` false) but not counted."""
+    """Evaluators × (variant × condition × replicate): each trial's
+    :class:`~backend.domain.TrialState`; a drive-only reference's columns are shown
+    (``scored`` false) but not counted."""
     session = load_session(db, session_id)
     states = {
-        (r.evaluator_id, r.session_variant_id, r.condition_id): _row_state(r)
+        (r.evaluator_id, r.session_variant_id, r.condition_id, r.replicate): _row_state(r)
         for r in _trial_rows(db, session_id)
     }
     columns = [
@@ -528,12 +554,14 @@ def progress(db: Session, session_id: int) -> ProgressOut:
             condition=c,
             reference=v.reference,
             scored=v.scored,
+            replicate=k,
         )
         for v in session.all_variants
         for c in session.condition_ids
+        for k in range(1, session.replicates + 1)
     ]
     matrix = [
-        [states[(e.id, col.session_variant_id, col.condition)] for col in columns]
+        [states[(e.id, col.session_variant_id, col.condition, col.replicate)] for col in columns]
         for e in session.evaluators
     ]
     counted = [j for j, col in enumerate(columns) if col.scored]
@@ -677,7 +705,12 @@ def scores_out(
 ) -> list[ScoreOut]:
     """Scores of ``session`` as ``principal`` may see them."""
     return [
-        score_out(score, trial, visible_vehicle(principal, session, trial.session_variant))
+        score_out(
+            score,
+            trial,
+            visible_vehicle(principal, session, trial.session_variant),
+            principal.is_admin,
+        )
         for score, trial in pairs
     ]
 
@@ -688,7 +721,7 @@ def scores_csv(principal: Principal, session: EvaluationSession, pairs: ScorePai
     rows = []
     for score, trial in pairs:
         vehicle = visible_vehicle(principal, session, trial.session_variant)
-        row = score_out(score, trial, vehicle).model_dump()
+        row = score_out(score, trial, vehicle, principal.is_admin).model_dump()
         row.update(
             session_id=session.id,
             evaluator=trial.evaluator.name,

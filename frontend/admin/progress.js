@@ -11,7 +11,7 @@ import { api } from "./client.js";
  * GET /api/sessions/{id}/progress: `matrix[e][c]` of evaluator e and column c.
  * @typedef {object} Progress
  * @property {{ id: number, name: string }[]} evaluators
- * @property {{ label: string, condition: string, session_variant_id: number, reference?: boolean, scored?: boolean }[]} columns
+ * @property {{ label: string, condition: string, session_variant_id: number, replicate: number, reference?: boolean, scored?: boolean }[]} columns
  *   a drive-only reference's columns (`scored` false) are shown but not counted
  * @property {CellState[][]} matrix
  * @property {number} scored_cells
@@ -24,11 +24,14 @@ const SYMBOL = { scored: "●", partial: "◐", driven: "○", pending: "·" };
 
 /** @param {Progress} data */
 function render(data) {
+  const replicated = data.columns.some((c) => c.replicate > 1);
+  /** @param {Progress["columns"][number]} c "Vehicle A start_30" (with replicates: "… #2") */
+  const name = (c) => `${c.label} ${c.condition}${replicated ? ` #${c.replicate}` : ""}`;
   const header = h(
     "tr",
     {},
     h("th", {}, "Evaluator"),
-    data.columns.map((c) => h("th", { class: c.reference ? "vertical reference" : "vertical", title: `${c.label} · ${c.condition}${c.scored === false ? " (driven, not scored)" : ""}` }, h("span", {}, `${c.label} ${c.condition}`))),
+    data.columns.map((c) => h("th", { class: c.reference ? "vertical reference" : "vertical", title: `${name(c)}${c.scored === false ? " (driven, not scored)" : ""}` }, h("span", {}, name(c)))),
     h("th", {}, "Done"),
   );
   const rows = data.evaluators.map((e, i) => {
@@ -44,8 +47,8 @@ function render(data) {
           "td",
           {
             class: `state ${s}`,
-            title: `${e.name} · ${data.columns[j].label} ${data.columns[j].condition}: ${s}`,
-            dataset: { state: s, variant: data.columns[j].session_variant_id, condition: data.columns[j].condition },
+            title: `${e.name} · ${name(data.columns[j])}: ${s}`,
+            dataset: { state: s, variant: data.columns[j].session_variant_id, condition: data.columns[j].condition, replicate: data.columns[j].replicate },
           },
           SYMBOL[s],
         ),

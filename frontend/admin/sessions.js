@@ -33,6 +33,7 @@ import { trialsSection } from "./trials.js";
  * @property {boolean} engineering_readouts
  * @property {boolean} allow_scoring_without_drive
  * @property {CueProfile | null} cues
+ * @property {number} replicates
  * @property {number} seed
  * @property {SessionVariant[]} variants the compared vehicles
  * @property {SessionVariant | null} [reference] the reference vehicle, driven first in every condition
@@ -418,6 +419,7 @@ function createForm(vehicles, matrix, onCreated, preselected = []) {
     vehicles.map((v) => h("option", { value: String(v.id) }, `${v.name} (${v.kind})`)),
   );
   const scoreReference = h("input", { type: "checkbox", name: "score_reference" });
+  const replicates = h("input", { type: "number", name: "replicates", min: 1, max: 3, value: 1, size: 3 });
   const form = h(
     "form",
     { class: "card", id: "create-session", novalidate: true },
@@ -436,6 +438,7 @@ function createForm(vehicles, matrix, onCreated, preselected = []) {
     ),
     h("fieldset", {}, h("legend", {}, "Test conditions"), picker.element),
     panel.element,
+    h("label", {}, "Replicates ", replicates, h("span", { class: "muted" }, " (each evaluator drives and scores every trial 1–3 times; the repeats are spread through the order, never back to back)")),
     h("label", {}, blinded, " Blinded (evaluators see “Vehicle A/B” only)"),
     h("label", {}, engineering, " Engineering readouts for evaluators (acceleration, jerk, powers and their charts while driving; off: only what a driver sees)"),
     h("label", {}, undriven, " Allow scoring a trial before it was driven (off: a trial is scored after its drive)"),
@@ -458,6 +461,7 @@ function createForm(vehicles, matrix, onCreated, preselected = []) {
       cues: cues.value(),
       reference: reference.value ? (/^\d+$/.test(reference.value) ? Number(reference.value) : reference.value) : null,
       score_reference: Boolean(reference.value) && scoreReference.checked,
+      replicates: Number(replicates.value),
     };
     try {
       const created = await api("/api/sessions", { method: "POST", body });
@@ -550,7 +554,7 @@ export async function sessionPage(main, id) {
       { class: "card" },
       h("h1", {}, session.name, " ", h("span", { class: `status ${session.status}` }, session.status)),
       session.description ? h("p", {}, session.description) : null,
-      h("p", {}, `Blinded: ${session.blinded ? "yes" : "no"} · engineering readouts: ${session.engineering_readouts ? "shown" : "hidden"} · scoring ${session.allow_scoring_without_drive ? "allowed before the drive" : "after the drive"} · seed ${session.seed} · ${session.conditions.length} conditions · `, completeness(session)),
+      h("p", {}, `Blinded: ${session.blinded ? "yes" : "no"} · engineering readouts: ${session.engineering_readouts ? "shown" : "hidden"} · scoring ${session.allow_scoring_without_drive ? "allowed before the drive" : "after the drive"} · seed ${session.seed} · ${session.conditions.length} conditions · ${session.replicates} replicate${session.replicates === 1 ? "" : "s"} · `, completeness(session)),
       h("p", { id: "session-cues" }, `Cues: ${cuesText(session.cues)}`),
       h(
         "p",
