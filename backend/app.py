@@ -42,6 +42,7 @@ from backend.routers import (
     analysis,
     me,
     meta,
+    panel,
     refits,
     runs,
     scores,
@@ -54,7 +55,7 @@ from backend.settings import Settings
 from backend.sweeps import SweepWorker
 from backend.traces import TraceStore
 
-ROUTERS = (meta, vehicles, sessions, scores, me, runs, sweeps, analysis, refits, assets)
+ROUTERS = (meta, vehicles, sessions, scores, me, runs, sweeps, analysis, panel, refits, assets)
 """Modules whose ``router`` the app includes, in this order."""
 PAGES = {"/evaluate": "drive.html", "/admin": "admin.html", "/favicon.ico": "favicon.svg"}
 

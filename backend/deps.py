@@ -133,6 +133,13 @@ IncludeNonconforming = Annotated[
         "and the scores given for them); by default they are left out"
     ),
 ]
+ExcludeFlagged = Annotated[
+    bool,
+    Query(
+        description="leave out the evaluators the panel performance flags (GET "
+        "/api/sessions/{id}/panel with its default rules); their scores are kept"
+    ),
+]
 
 
 def get_base_url(settings: SettingsDep) -> str:

@@ -20,6 +20,13 @@ Measures, over ``--repeat`` runs (median and max reported):
   ``wait_for_selector`` returns, which polls at 0, 20, 50, 100, 100, 500, 500… ms intervals
   after the load event and can only look between the page's tasks, so it lags the page by up
   to half a second.
+- ``panel``: the panel-performance analysis of a large session with replicates (2 variants ×
+  37 conditions × 8 evaluators × 3 replicates, 6048 scores): ``GET /api/sessions/{id}/panel``
+  cold (the first request for the session in the studio process: nothing of it computed or
+  cached before) and warm (median and max of ``--repeat`` requests after it), and its page
+  in Chromium from the navigation to ``#main[data-ready=panel]`` (the charts on screen drawn
+  and painted; performance mark ``panel-ready``), cold (fresh browser context) and warm.
+  Target < 200 ms warm, < 1 s cold, the page < 1 s.
 - ``--mbps``/``--rtt-ms``: the same page loads with Chromium's network emulation (throughput,
   round-trip latency) instead of bare loopback, where transfer size costs next to nothing.
 
@@ -132,6 +139,48 @@ def seed_complete_session(live: Served) -> int:
     return session.session_id
 
 
+def seed_replicated_session(live: Served) -> int:
+    """The large session with 3 replicates of the panel benchmark; returns its id."""
+    session = seed.create_session(live.http, ADMIN, variant_name="slow anti-jerk", replicates=3)
+    seed.submit_replicated_scores(live.http, session, ADMIN)
+    return session.session_id
+
+
+def time_panel(live: Served, session_id: int, repeat: int) -> dict[str, Any]:
+    """``GET /api/sessions/{id}/panel``: the first request (cold) and ``repeat`` more (warm)."""
+    path = f"/api/sessions/{session_id}/panel"
+    start = time.perf_counter()
+    response = live.http.get(path, headers=ADMIN)
+    cold = (time.perf_counter() - start) * 1e3
+    assert response.status_code == 200, response.text
+    samples = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        response = live.http.get(path, headers=ADMIN)
+        samples.append((time.perf_counter() - start) * 1e3)
+        assert response.status_code == 200
+    scores = response.json()["n_scores"]
+    return {"cold_ms": round(cold, 1), "warm_ms": _summary(samples), "scores": scores}
+
+
+def time_panel_page(browser: Any, live: Served, session_id: int, repeat: int) -> dict[str, Any]:
+    """The panel-performance page in Chromium (ms): cold (fresh context) and warm."""
+    url = f"{live.base_url}/admin#/sessions/{session_id}/panel"
+    ready: dict[str, list[float]] = {"cold": [], "warm": []}
+    for _ in range(repeat):
+        context = browser.new_context(viewport={"width": 1400, "height": 1000})
+        context.add_init_script(f"sessionStorage.setItem('studio.adminToken', '{TOKEN}')")
+        page = context.new_page()
+        for kind in ready:
+            start_epoch_ms = time.time() * 1e3
+            page.goto(url)
+            page.wait_for_selector("#main[data-ready=panel]", timeout=30_000)
+            ready[kind].append(page.evaluate(MARK.format("panel-ready")) - start_epoch_ms)
+            page.goto("about:blank")
+        context.close()
+    return {f"{k}_ms": _summary(v) for k, v in ready.items()}
+
+
 def time_endpoints(live: Served, session_id: int, repeat: int) -> dict[str, Any]:
     """Wall time of each statistics endpoint (ms), after one warm-up call."""
     out: dict[str, Any] = {}
@@ -217,7 +266,18 @@ def _print(report: dict[str, Any]) -> None:
             if key != "phases_median_ms":
                 print(f"    {key:<26} median {row['median']:7.1f} ms  max {row['max']:7.1f} ms")
         print(f"    in-page phases (median ms): {page['phases_median_ms']}")
-    print("  targets: statistics < 200 ms, page < 1000 ms")
+    panel = report["panel"]
+    print(
+        f"\nPanel performance: 2 variants x 37 conditions x 8 evaluators x 3 replicates "
+        f"({panel['api']['scores']} scores)"
+    )
+    print(
+        f"  GET .../panel  cold {panel['api']['cold_ms']:7.1f} ms  warm median "
+        f"{panel['api']['warm_ms']['median']:7.1f} ms  max {panel['api']['warm_ms']['max']:7.1f} ms"
+    )
+    for key, row in panel["page_ms"].items():
+        print(f"  panel page {key:<8} median {row['median']:7.1f} ms  max {row['max']:7.1f} ms")
+    print("  targets: statistics < 200 ms (panel: warm < 200 ms, cold < 1000 ms), page < 1000 ms")
 
 
 def test_results_benchmark(browser: Any, tmp_path: Path) -> None:
@@ -226,6 +286,8 @@ def test_results_benchmark(browser: Any, tmp_path: Path) -> None:
     network = json.loads(os.environ.get(NETWORK_ENV, "null"))
     with studio_process(tmp_path) as live:
         session_id = seed_complete_session(live)
+        replicated_id = seed_replicated_session(live)
+        panel_api = time_panel(live, replicated_id, repeat)
         statistics_ms = time_endpoints(live, session_id, repeat)
         loads = max(1, repeat // 2)
         pages = {"loopback": time_page(browser, live, session_id, loads)}
@@ -233,10 +295,12 @@ def test_results_benchmark(browser: Any, tmp_path: Path) -> None:
             mbps, rtt_ms = network
             name = f"{mbps:g} Mbit/s, {rtt_ms:g} ms round trip"
             pages[name] = time_page(browser, live, session_id, loads, (mbps, rtt_ms))
+        panel_page = time_panel_page(browser, live, replicated_id, loads)
         report = {
             "session": {"variants": 2, "conditions": 37, "evaluators": 8, "scores": 2016},
             "statistics_ms": statistics_ms,
             "page_load_ms": pages,
+            "panel": {"api": panel_api, "page_ms": panel_page},
             "targets": {"statistics_ms": 200, "page_load_ms": 1000},
         }
     if os.environ.get(JSON_ENV) == "1":

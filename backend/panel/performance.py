@@ -201,6 +201,21 @@ def _f_sf(f: np.ndarray | float, df1: Any, df2: Any) -> np.ndarray:
     return out
 
 
+def f_critical(df1: Any, df2: Any, alpha: float = 0.05) -> np.ndarray:
+    """The F value whose upper tail is ``alpha`` for ``(df1, df2)`` degrees of freedom
+    (``scipy.special.fdtri``): the significance lines of PanelCheck's F plot. Element-wise;
+    NaN where a degree of freedom is not positive."""
+    if not 0.0 < alpha < 1.0:
+        raise ValueError("alpha must lie strictly between 0 and 1")
+    d1 = np.asarray(df1, dtype=np.float64)
+    d2 = np.asarray(df2, dtype=np.float64)
+    d1, d2 = np.broadcast_arrays(d1, d2)
+    out = np.full(d1.shape, np.nan)
+    ok = (d1 > 0) & (d2 > 0)
+    out[ok] = special.fdtri(d1[ok], d2[ok], 1.0 - alpha)
+    return out
+
+
 @dataclass(frozen=True)
 class _OneWay:
     f: np.ndarray

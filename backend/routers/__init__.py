@@ -17,6 +17,7 @@ parameter (``CurrentPrincipal``, ``CurrentEvaluator``) where the route needs to 
 - :mod:`~backend.routers.runs`: headless batch runs (admin)
 - :mod:`~backend.routers.sweeps`: parameter sweeps, their tables, rows saved as variants (admin)
 - :mod:`~backend.routers.analysis`: results analysis of a session (admin)
+- :mod:`~backend.routers.panel`: panel performance of a rating session (admin)
 - :mod:`~backend.routers.refits`: stored refits and predictions (admin)
 
 The drive socket (:mod:`backend.drive.ws`) follows the same style: a module-level router that

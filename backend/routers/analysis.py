@@ -16,7 +16,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Response
 
-from backend.deps import AdminOnly, CiQuery, DbSession, IncludeNonconforming
+from backend.deps import AdminOnly, CiQuery, DbSession, ExcludeFlagged, IncludeNonconforming
 from backend.domain import CiMethod, MetricSource
 from backend.errors import error_responses
 from backend.schemas import (
@@ -33,6 +33,7 @@ from backend.services.analysis import reference, report
 from backend.services.analysis import selection as chooser
 from backend.services.analysis.agreement import agreement
 from backend.services.analysis.panel import load_panel
+from backend.services.analysis.performance import excluding_flagged
 from backend.services.exports import CSV_RESPONSE, Format, csv_response
 from backend.services.statistics import DEFAULT_OUTLIER_THRESHOLD
 from sim_core.ratings import load_transfer_functions
@@ -76,11 +77,16 @@ def session_analysis(
     ci: CiQuery = CiMethod.BOOTSTRAP,
     evaluators: EvaluatorsQuery = None,
     include_nonconforming: IncludeNonconforming = False,
+    exclude_flagged: ExcludeFlagged = False,
 ) -> SessionAnalysis:
     """Everything the results page shows, from one load: figures, indicator table,
     agreement and objective vs subjective; ``roster`` lists every evaluator, ``panel``
-    describes those behind the means (size, genders, driving experience)."""
+    describes those behind the means (size, genders, driving experience).
+    ``exclude_flagged=true`` uses the chosen evaluators without those the panel performance
+    flags (the selection names them)."""
     ids = chooser.parse_evaluators(evaluators)
+    if exclude_flagged:
+        ids = excluding_flagged(db, session_id, ids, include_nonconforming)
     return report.session_analysis(
         db, session_id, source, threshold, ci, ids, include_nonconforming
     )

@@ -12,6 +12,7 @@ from backend.deps import (
     BaseUrl,
     CiQuery,
     DbSession,
+    ExcludeFlagged,
     IncludeNonconforming,
     LiveDrivesDep,
     TraceStoreDep,
@@ -29,6 +30,7 @@ from backend.schemas import (
     SessionOut,
 )
 from backend.services import sessions as service
+from backend.services.analysis.performance import excluding_flagged
 from backend.services.analysis.selection import parse_evaluators
 from backend.services.exports import CSV_RESPONSE, Format, csv_response
 
@@ -127,17 +129,20 @@ def results(
         Query(max_length=1000, description="comma-separated evaluator ids; default: all"),
     ] = None,
     include_nonconforming: IncludeNonconforming = False,
+    exclude_flagged: ExcludeFlagged = False,
 ) -> ResultsOut | Response:
     """Per variant × condition × indicator: mean, SD, n, 95 % CI, completeness; category means.
 
     ``ci`` chooses the interval (``ci_method``: percentile bootstrap by default, or Student's
     t), ``evaluators`` whose scores count; scores given for drives that did not follow their
-    condition are left out unless ``include_nonconforming=true``. ``format=csv`` gives the
-    per-cell table as a file.
+    condition are left out unless ``include_nonconforming=true``; ``exclude_flagged=true``
+    leaves out the evaluators the panel performance flags (of those chosen; ``evaluator_ids``
+    says who is left). ``format=csv`` gives the per-cell table as a file.
     """
-    result = service.results(
-        db, session_id, ci, parse_evaluators(evaluators), include_nonconforming
-    )
+    ids = parse_evaluators(evaluators)
+    if exclude_flagged:
+        ids = excluding_flagged(db, session_id, ids, include_nonconforming)
+    result = service.results(db, session_id, ci, ids, include_nonconforming)
     if format == "csv":
         return csv_response(service.results_csv(result), f"session-{session_id}-results.csv")
     return result

@@ -126,6 +126,9 @@ VariantCount = int_range(1, 100_000)
 """How many variants (lhs) or base points (sobol) a sweep draws (sim_core.sweep.MAX_VARIANTS)."""
 SweepRow = int_range(0, 100_000)
 """A row (variant number, 0-based) of a sweep's table."""
+MAX_REPLICATES = 3
+Replicates = int_range(1, MAX_REPLICATES)
+"""How many times a session has each trial driven and scored."""
 
 
 # The largest row id every supported database stores: PostgreSQL's 32-bit ``integer`` columns

@@ -15,6 +15,7 @@ from backend.schemas.base import (
     LongName,
     Name,
     OrmModel,
+    Replicates,
     RequestModel,
     RowId,
     ScoreValue,
@@ -22,7 +23,6 @@ from backend.schemas.base import (
     ShortText,
     Text,
     VehicleRef,
-    int_range,
 )
 from backend.schemas.catalog import ConditionOut, ScaleOut
 from backend.schemas.cues import CueProfile
@@ -30,9 +30,6 @@ from backend.schemas.cues import CueProfile
 MAX_SESSION_VARIANTS = 8
 MAX_EVALUATORS = 64
 DEFAULT_EVALUATORS = 8
-MAX_REPLICATES = 3
-
-Replicates = int_range(1, MAX_REPLICATES)
 
 
 # --- sessions -----------------------------------------------------------------------------

@@ -239,7 +239,9 @@ def kendall_w(matrix: np.ndarray) -> KendallW | None:
 def krippendorff_ordinal(matrix: np.ndarray) -> float | None:
     """Krippendorff's alpha, ordinal metric on the 1–7 scale, of items × raters (NaN missing).
 
-    Uses every pairable value; None when fewer than two pairable values or no variation.
+    Uses every pairable value; None when fewer than two pairable values or no variation. A
+    rater's value may be the mean of their replicates (3.5, 4.33…): such values join the
+    ordinal domain between the scale's points, in their order.
     """
     x = np.asarray(matrix, dtype=np.float64)
     if x.ndim != 2 or x.size == 0:
@@ -249,8 +251,14 @@ def krippendorff_ordinal(matrix: np.ndarray) -> float | None:
     values = values[~np.isnan(values)]
     if values.size < 2 or np.unique(values).size < 2:
         return None
+    present = np.unique(x[~np.isnan(x)])
+    domain = (
+        ORDINAL_DOMAIN
+        if np.isin(present, ORDINAL_DOMAIN).all()
+        else np.union1d(np.asarray(ORDINAL_DOMAIN, dtype=np.float64), present).tolist()
+    )
     alpha = krippendorff.alpha(
-        reliability_data=x.T, level_of_measurement="ordinal", value_domain=ORDINAL_DOMAIN
+        reliability_data=x.T, level_of_measurement="ordinal", value_domain=domain
     )
     return _finite_or_none(float(alpha))
 

@@ -4,6 +4,7 @@
 import { ApiError } from "../common/api.js";
 import { byId, errorBox, h } from "../common/dom.js";
 import { api, clearToken, setToken, token } from "./client.js";
+import { panelPage } from "./panel.js";
 import { progressPage } from "./progress.js";
 import { replayPage } from "./replay.js";
 import { resultsPage } from "./results.js";
@@ -28,6 +29,7 @@ const ROUTES = [
   [/^#\/sessions\/(\d+)\/progress$/, (m) => progressPage(main, Number(m[1]))],
   [/^#\/sessions\/(\d+)\/results(?:\?(.*))?$/, (m) => resultsPage(main, Number(m[1]), m[2] || "")],
   [/^#\/sessions\/(\d+)\/replay$/, (m) => replayPage(main, Number(m[1]))],
+  [/^#\/sessions\/(\d+)\/panel(?:\?(.*))?$/, (m) => panelPage(main, Number(m[1]), m[2] || "")],
   [/^#\/vehicles$/, () => vehiclesPage(main)],
   [/^#\/sweeps$/, () => sweepsPage(main)],
   [/^#\/sweeps\/(\d+)$/, (m) => sweepPage(main, Number(m[1]))],

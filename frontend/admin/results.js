@@ -688,6 +688,8 @@ export async function resultsPage(main, id, query = "") {
         h("a", { href: `#/sessions/${id}/progress` }, "progress"),
         " · ",
         h("a", { href: `#/sessions/${id}/replay` }, "trial replay"),
+        " · ",
+        h("a", { href: `#/sessions/${id}/panel` }, "panel performance"),
         ` · ${analysis.evaluators} evaluators · status ${analysis.status} · ${complete ? "all cells complete" : "some cells incomplete (n shown per bar)"}`,
       ),
       h("p", { class: "muted", id: "paper-note" }, analysis.figures.paper_panel.note, analysis.figures.paper_panel.names.length ? `: ${analysis.figures.paper_panel.names.join(", ")}` : ""),

@@ -562,6 +562,7 @@ export async function sessionPage(main, id) {
         statusButtons(session, refresh),
         h("a", { href: `#/sessions/${id}/progress` }, "Progress"),
         h("a", { href: `#/sessions/${id}/results` }, "Results"),
+        h("a", { href: `#/sessions/${id}/panel` }, "Panel performance"),
         h("a", { href: `#/sessions/${id}/replay` }, "Trial replay"),
         h("button", { type: "button", class: "danger", onclick: async () => (await confirmDelete(session)) && (location.hash = "#/sessions") }, "Delete"),
       ),

@@ -34,6 +34,21 @@ def score_for(rater: int, variant: int, condition: str, indicator: str) -> int:
     return int(min(7, max(1, value)))
 
 
+def replicate_score(
+    rater: int, variant: int, condition: str, indicator: str, replicate: int
+) -> int:
+    """The score of one replicate: :func:`score_for` for the first, then a known wobble of
+    −1, 0 or +1; rater 6 (the seventh) repeats badly: ±3 on the later replicates."""
+    value = score_for(rater, variant, condition, indicator)
+    if replicate == 1:
+        return value
+    index = list(CONDITIONS).index(condition)
+    wobble = (rater + 2 * replicate + index + len(indicator)) % 3 - 1
+    if rater == 6:
+        wobble = 3 if (replicate + index + len(indicator)) % 2 else -3
+    return int(min(7, max(1, value + wobble)))
+
+
 @dataclass
 class Seeded:
     """A seeded session: its id, variants (session-variant ids in order) and the invites."""
@@ -64,9 +79,11 @@ def create_session(
     evaluators: int = 8,
     conditions: list[str] | None = None,
     variant_name: str = "slow anti-jerk",
+    replicates: int = 1,
 ) -> Seeded:
     """Create and open a two-variant session (fcv_midsize and the seeded variant) whose trials
-    may be scored without a drive (the seeded panel scores trials nobody drove)."""
+    may be scored without a drive (the seeded panel scores trials nobody drove), each trial
+    ``replicates`` times."""
     ensure_variant(client, headers, variant_name)
     body: dict[str, Any] = {
         "name": "Seeded panel",
@@ -75,6 +92,7 @@ def create_session(
         "seed": 42,
         "blinded": True,
         "allow_scoring_without_drive": True,
+        "replicates": replicates,
     }
     if conditions is not None:
         body["conditions"] = conditions
@@ -117,6 +135,37 @@ def submit_scores(
             f"/api/sessions/{seeded.session_id}/scores", json={"scores": scores}, headers=auth
         )
         assert put.status_code == 200, put.text
+    return given
+
+
+def submit_replicated_scores(
+    client: httpx.Client, seeded: Seeded, headers: dict[str, str]
+) -> dict[tuple[int, int, str, str, int], int]:
+    """Every rater scores all their trials with :func:`replicate_score` (the replicates read
+    from the admin's trial list: ``headers``). Returns {(rater, variant index, condition,
+    indicator, replicate): score}."""
+    listed = client.get(f"/api/sessions/{seeded.session_id}/trials", headers=headers).json()
+    replicate_of = {t["id"]: t["replicate"] for t in listed}
+    given: dict[tuple[int, int, str, str, int], int] = {}
+    for rater, token in enumerate(seeded.tokens):
+        auth = {"Authorization": f"Bearer {token}"}
+        trials = client.get(f"/api/sessions/{seeded.session_id}/trials", headers=auth).json()
+        scores = []
+        for trial in trials:
+            variant = seeded.variant_ids.index(trial["session_variant_id"])
+            condition = trial["condition"]["id"]
+            replicate = replicate_of[trial["id"]]
+            for indicator in trial["condition"]["indicators"]:
+                value = replicate_score(rater, variant, condition, indicator, replicate)
+                given[(rater, variant, condition, indicator, replicate)] = value
+                scores.append({"trial_id": trial["id"], "indicator": indicator, "score": value})
+        for start in range(0, len(scores), 1000):
+            put = client.put(
+                f"/api/sessions/{seeded.session_id}/scores",
+                json={"scores": scores[start : start + 1000]},
+                headers=auth,
+            )
+            assert put.status_code == 200, put.text
     return given
 
 

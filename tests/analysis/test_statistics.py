@@ -163,9 +163,9 @@ def test_kendall_w_hand_cases() -> None:
     assert an.kendall_w(np.full((3, 3), 4.0)) is None
 
 
-def _alpha_ordinal_reference(matrix: np.ndarray, domain: list[int]) -> float:
+def _alpha_ordinal_reference(matrix: np.ndarray, domain: list[float]) -> float:
     """Krippendorff's alpha, ordinal metric, from the coincidence matrix (Krippendorff 2011)."""
-    values = {v: i for i, v in enumerate(domain)}
+    values = {float(v): i for i, v in enumerate(domain)}
     o = np.zeros((len(domain), len(domain)))
     for row in matrix:
         present = [v for v in row if not np.isnan(v)]
@@ -173,7 +173,7 @@ def _alpha_ordinal_reference(matrix: np.ndarray, domain: list[int]) -> float:
         if m < 2:
             continue
         for a, b in itertools.permutations(range(m), 2):
-            o[values[int(present[a])], values[int(present[b])]] += 1.0 / (m - 1)
+            o[values[float(present[a])], values[float(present[b])]] += 1.0 / (m - 1)
     n_c = o.sum(axis=1)
     total = n_c.sum()
 
@@ -202,6 +202,16 @@ def test_krippendorff_alpha_with_missing_matches_reference(seed: int) -> None:
     matrix[rng.random(matrix.shape) < 0.2] = np.nan
     expected = _alpha_ordinal_reference(matrix, list(range(1, 8)))
     assert an.krippendorff_ordinal(matrix) == pytest.approx(expected, abs=1e-12)
+
+
+def test_krippendorff_alpha_of_replicate_means_orders_them_between_the_scale_points() -> None:
+    # an evaluator's value of an item is the mean of their replicates: 3.5, 4.333…
+    matrix = _panel(8, items=15, raters=4)
+    second = np.clip(matrix + np.random.default_rng(3).integers(-1, 2, matrix.shape), 1, 7)
+    means = (matrix + second) / 2
+    domain = sorted(set(range(1, 8)) | set(np.unique(means).tolist()))
+    expected = _alpha_ordinal_reference(means, domain)
+    assert an.krippendorff_ordinal(means) == pytest.approx(expected, abs=1e-12)
 
 
 def test_krippendorff_alpha_hand_cases() -> None:

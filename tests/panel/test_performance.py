@@ -522,3 +522,15 @@ def test_single_replicate_panels_are_not_flagged_on_discrimination_or_repeatabil
     assert {f.kind for f in result.flags} == {"agreement"}
     assert {f.evaluator for f in result.flags} == {"E7"}
     assert [a.n_replicates for a in result.anova] == [1, 1, 1]
+
+
+def test_f_critical_is_the_upper_quantile_of_the_f_distribution():
+    from backend.panel.performance import f_critical
+
+    got = f_critical([1, 5, 73, 0], [2, 10, 148, 4], 0.05)
+    expected = sps.f.ppf(0.95, [1, 5, 73], [2, 10, 148])
+    np.testing.assert_allclose(got[:3], expected, rtol=1e-10)
+    assert math.isnan(got[3])
+    assert f_critical(3, 20, 0.01) == pytest.approx(sps.f.isf(0.01, 3, 20), rel=1e-10)
+    with pytest.raises(ValueError):
+        f_critical(1, 2, 0.0)
