@@ -121,3 +121,29 @@ def blind_labels(seed: int, n_variants: int) -> list[str]:
     letters = list(string.ascii_uppercase[:n_variants])
     random.Random(f"{seed}:labels").shuffle(letters)
     return [f"Vehicle {letter}" for letter in letters]
+
+
+def set_order(
+    seed: int, evaluator_position: int, condition_ids: list[str], replicates: int
+) -> list[tuple[str, int]]:
+    """The ordered ``(condition id, replicate)`` sets one evaluator of a difference test
+    answers: ``replicates`` rounds of every condition, each round shuffled anew (seeded by the
+    session seed and the evaluator's position); a round does not begin with the condition the
+    previous one ended with (where there are two conditions or more)."""
+    if replicates < 1:
+        raise ValueError("replicates must be >= 1")
+    rng = random.Random(f"{seed}:{evaluator_position}:sets")
+    order: list[tuple[str, int]] = []
+    for round_index in range(replicates):
+        shuffled = list(condition_ids)
+        rng.shuffle(shuffled)
+        if order and len(shuffled) > 1 and shuffled[0] == order[-1][0]:
+            shuffled[0], shuffled[1] = shuffled[1], shuffled[0]
+        order.extend((condition, round_index + 1) for condition in shuffled)
+    return order
+
+
+def presentation_seed(seed: int, condition_id: str, replicate: int) -> int:
+    """The seed of the counterbalanced serving orders of one condition's sets in one replicate
+    (:func:`backend.panel.discrimination.presentation_orders`)."""
+    return random.Random(f"{seed}:{condition_id}:{replicate}:orders").getrandbits(53)

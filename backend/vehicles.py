@@ -17,7 +17,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.errors import FieldError
-from backend.models import SessionVariant, VehicleVariant
+from backend.models import SessionVariant, Trial, VehicleVariant
 from backend.schemas import MAX_ROW_ID, control_character
 from sim_core.params import (
     ParameterError,
@@ -134,3 +134,17 @@ def session_variant_spec(session_variant: SessionVariant) -> VehicleSpec:
         return spec_of_variant(session_variant.variant)
     preset = str(session_variant.preset)
     return VehicleSpec(name=preset, preset=preset)
+
+
+def trial_vehicle_spec(trial: Trial) -> VehicleSpec:
+    """The vehicle one trial's drive simulates: its session variant with the trial's own
+    parameter overrides on top (a staircase's standard or comparison drive)."""
+    spec = session_variant_spec(trial.session_variant)
+    if not trial.overrides:
+        return spec
+    return VehicleSpec(
+        name=spec.name,
+        preset=spec.preset,
+        variant_id=spec.variant_id,
+        overrides={**spec.overrides, **trial.overrides},
+    )

@@ -111,7 +111,7 @@ from backend.services.blinding import VisibleVehicle, visible_vehicle
 from backend.simhost.client import EndedDrive, HostUnavailable, SimHost
 from backend.simhost.drive import MAX_DRIVE_S, TickOut
 from backend.traces import TraceStore, flush_pending_traces, store_trial_trace
-from backend.vehicles import VehicleSpec, session_variant_spec
+from backend.vehicles import VehicleSpec, trial_vehicle_spec
 from backend.viewer.host import ViewerHost
 from backend.viewer.proxy import ViewerRegistry, viewer_url
 from sim_core.conditions import CONDITIONS, Condition
@@ -457,7 +457,7 @@ class DriveManager:
             if trial is None or trial.evaluator_id != evaluator.id:
                 raise not_yours(trial_id)
             session = evaluator.session
-            vehicle = session_variant_spec(trial.session_variant)
+            vehicle = trial_vehicle_spec(trial)
             params = vehicle.params()
             cues = CueProfile.model_validate(session.cues) if session.cues is not None else None
             context = TrialContext(
@@ -468,7 +468,7 @@ class DriveManager:
                 condition=CONDITIONS[trial.condition_id],
                 vehicle=vehicle,
                 visible=visible_vehicle(
-                    Principal(evaluator=evaluator), evaluator.session, trial.session_variant
+                    Principal(evaluator=evaluator), evaluator.session, trial.session_variant, trial
                 ),
                 finished_at=trial.finished_at,
                 lateness=trial.lateness,

@@ -1,7 +1,9 @@
-"""A session's trials, recorded traces and scores, for its evaluators and the admin.
+"""A session's trials, recorded traces, scores and sets of drives, for its evaluators and the
+admin.
 
-An evaluator's token works only for their own session, trials and scores (403 otherwise); the
-admin sees everyone's. Scores are written by evaluators only, while the session is open.
+An evaluator's token works only for their own session, trials, scores and sets (403
+otherwise); the admin sees everyone's. Scores and answers are written by evaluators only,
+while the session is open.
 """
 
 from __future__ import annotations
@@ -19,7 +21,15 @@ from backend.deps import (
     TraceStoreDep,
 )
 from backend.errors import error_responses
-from backend.schemas import RowIdParam, ScoreOut, ScoresSubmit, TraceOut, TrialOut
+from backend.schemas import (
+    AnswerIn,
+    RowIdParam,
+    ScoreOut,
+    ScoresSubmit,
+    SetOut,
+    TraceOut,
+    TrialOut,
+)
 from backend.services import sessions as service
 from backend.services.exports import CSV_RESPONSE, Format, csv_response
 
@@ -91,3 +101,26 @@ def put_scores(
     drive (else 409 naming the trial).
     """
     return service.put_scores(db, session_id, evaluator, body)
+
+
+@router.get("/sets")
+def list_sets(session_id: RowIdParam, principal: CurrentPrincipal, db: DbSession) -> list[SetOut]:
+    """The sets of drives of a difference test or staircase, each with its question: an
+    evaluator's own in their order (drive numbers only), or (admin) everyone's with the
+    serving order, the vehicles and the right answer. Empty for a rating session."""
+    return service.list_sets(db, session_id, principal)
+
+
+@router.post("/sets/{set_id}/answer")
+def answer_set(
+    session_id: RowIdParam,
+    set_id: RowIdParam,
+    body: AnswerIn,
+    evaluator: CurrentEvaluator,
+    db: DbSession,
+) -> SetOut:
+    """Answer one of the caller's sets with the number of a drive (the question says which
+    ones it offers, else 422 on ``drive``): once, after the set's drives unless the session
+    allows answering without a drive, while the session is open (else 409). A staircase's
+    answer sets the level of its next pair."""
+    return service.answer_set(db, session_id, set_id, evaluator, body)

@@ -20,6 +20,7 @@ from backend.deps import (
 from backend.domain import CiMethod, SessionStatus, SocketCutoff
 from backend.errors import error_responses
 from backend.schemas import (
+    DiscriminationOut,
     Invite,
     ProgressOut,
     ResultsOut,
@@ -28,8 +29,11 @@ from backend.schemas import (
     SessionCreated,
     SessionCuesIn,
     SessionOut,
+    StaircaseOut,
 )
 from backend.services import sessions as service
+from backend.services import sets as set_service
+from backend.services import staircase as staircase_service
 from backend.services.analysis.performance import excluding_flagged
 from backend.services.analysis.selection import parse_evaluators
 from backend.services.exports import CSV_RESPONSE, Format, csv_response
@@ -146,3 +150,39 @@ def results(
     if format == "csv":
         return csv_response(service.results_csv(result), f"session-{session_id}-results.csv")
     return result
+
+
+@router.get("/{session_id}/discrimination")
+def discrimination(
+    session_id: RowIdParam,
+    db: DbSession,
+    alpha: Annotated[
+        float, Query(gt=0.0, lt=0.5, description="significance level of the one-sided test")
+    ] = 0.05,
+    power: Annotated[
+        float, Query(ge=0.5, lt=1.0, description="the power the sample size is computed for")
+    ] = 0.8,
+    d_prime: Annotated[
+        float | None,
+        Query(
+            gt=0.0,
+            le=6.0,
+            description="the d′ to detect in the sample size; default: the observed d′",
+        ),
+    ] = None,
+) -> DiscriminationOut:
+    """The result of a difference test (triangle, duo–trio, paired comparison) per condition
+    and pooled: answers, correct answers, the exact one-sided binomial p against chance (1/3
+    or 1/2), Thurstonian d′ with its standard error and interval, and the evaluators needed
+    for ``power`` at ``alpha``. 409 for a rating session or a staircase."""
+    session = service.load_session(db, session_id)
+    return set_service.discrimination(db, session, alpha, power, d_prime)
+
+
+@router.get("/{session_id}/staircase")
+def staircase(session_id: RowIdParam, db: DbSession) -> StaircaseOut:
+    """The result of a staircase session: each evaluator's pairs (level, the comparison's
+    value, the answer), reversals, threshold and psychometric fit (probit or logit GLM: the
+    JND and the point of subjective equality with confidence intervals), and the panel's fit
+    of every answer pooled. 409 for a session of another kind."""
+    return staircase_service.result(db, service.load_session(db, session_id))

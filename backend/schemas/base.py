@@ -129,6 +129,17 @@ SweepRow = int_range(0, 100_000)
 MAX_REPLICATES = 3
 Replicates = int_range(1, MAX_REPLICATES)
 """How many times a session has each trial driven and scored."""
+DriveNumber = int_range(1, 3)
+"""A drive of a set, by its number ("Drive 1" is 1)."""
+ParameterValue = float_range(-1e9, 1e9)
+"""A vehicle parameter's value in a design (SI units; the vehicle's rules check it)."""
+Level = float_range(0, 1)
+"""A staircase level: the fraction of the standard-to-comparison difference shown."""
+StaircaseStep = float_range(0.005, 0.5)
+TargetProbability = float_range(0.55, 0.95)
+Reversals = int_range(2, 60)
+StaircaseTrials = int_range(5, 300)
+DiscardedReversals = int_range(0, 20)
 
 
 # The largest row id every supported database stores: PostgreSQL's 32-bit ``integer`` columns

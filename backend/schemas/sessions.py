@@ -3,24 +3,32 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field, StrictBool
+from pydantic import BaseModel, Field, StrictBool, model_validator
 
-from backend.domain import CiMethod, SessionStatus, TrialState
+from backend.domain import CiMethod, SessionKind, SessionStatus, TrialState
 from backend.schemas.base import (
+    DiscardedReversals,
     ExperienceYears,
     Identifier,
     IndicatorName,
+    Level,
     LongName,
     Name,
     OrmModel,
+    OverridePath,
+    ParameterValue,
     Replicates,
     RequestModel,
+    Reversals,
     RowId,
     ScoreValue,
     Seed,
     ShortText,
+    StaircaseStep,
+    StaircaseTrials,
+    TargetProbability,
     Text,
     VehicleRef,
 )
@@ -43,11 +51,68 @@ class EvaluatorIn(RequestModel):
     gender: ShortText | None = None
 
 
+class StaircaseIn(RequestModel):
+    """The staircase of a ``staircase`` session: which parameter it scales, between which
+    values, and the step rule (Kaernbach's weighted up-down).
+
+    Each trial is a pair of drives of the session's vehicle in its condition: the
+    *standard* (``parameter`` = ``standard``) and the *comparison* (``standard + level ·
+    (comparison − standard)``), in a random order; the evaluator says which had more of the
+    session's ``attribute``. The level starts at ``start_level``, goes down by ``step`` after a
+    right answer and up by ``step · target / (1 − target)`` after a wrong one, within [0, 1],
+    and the track stops after ``max_reversals`` reversals or ``max_trials`` pairs.
+    """
+
+    parameter: OverridePath = Field(
+        description="dotted parameter path, e.g. vcu.antijerk_time_constant_s"
+    )
+    standard: ParameterValue = Field(description="the standard drive's value")
+    comparison: ParameterValue = Field(
+        description="the comparison's value at level 1, the far end of the parameter range"
+    )
+    more: Literal["comparison", "standard"] = Field(
+        default="comparison",
+        description="which drive is expected to have more of the attribute (the right answer)",
+    )
+    start_level: Level = Field(default=1.0, description="level of the first pair")
+    step: StaircaseStep = Field(default=0.05, description="level step after a right answer")
+    target: TargetProbability = Field(
+        default=0.75, description="the proportion right the track converges to"
+    )
+    max_reversals: Reversals = Field(default=12)
+    max_trials: StaircaseTrials = Field(default=80, description="most pairs per evaluator")
+    discard_reversals: DiscardedReversals = Field(
+        default=2, description="first reversals left out of the threshold"
+    )
+    link: Literal["probit", "logit"] = Field(default="probit", description="psychometric fit")
+
+    @model_validator(mode="after")
+    def _range(self) -> StaircaseIn:
+        if self.comparison == self.standard:
+            raise ValueError(
+                "comparison must differ from standard: the staircase needs a parameter range"
+            )
+        if self.discard_reversals >= self.max_reversals:
+            raise ValueError("discard_reversals must be smaller than max_reversals")
+        return self
+
+
 class SessionCreate(RequestModel):
-    """A new evaluation session (created as ``draft``)."""
+    """A new evaluation session (created as ``draft``).
+
+    ``kind`` says what the evaluators do: ``rating`` (every vehicle × condition driven and
+    scored 1–7, ``replicates`` times) or a difference test between exactly two vehicles on
+    the chosen conditions: ``triangle`` (ISO 4120: three drives, two of the same vehicle;
+    which is different?), ``duo_trio`` (a reference drive, then two; which is the
+    reference's vehicle?) or ``paired`` (two drives; which has more of ``attribute``? The
+    second vehicle is the one expected to have more). The difference tests are blind, their
+    drives labelled "Drive 1/2/3" only, the serving orders counterbalanced over the
+    evaluators; each evaluator answers one set per condition and replicate.
+    """
 
     name: LongName
     description: Text = ""
+    kind: SessionKind = Field(default=SessionKind.RATING, description="what the evaluators do")
     variants: Annotated[list[VehicleRef], Field(min_length=1, max_length=MAX_SESSION_VARIANTS)]
     conditions: Annotated[list[Identifier], Field(min_length=1, max_length=200)] | None = Field(
         default=None, description="condition ids; default: the whole matrix (37)"
@@ -76,8 +141,9 @@ class SessionCreate(RequestModel):
     reference: VehicleRef | None = Field(
         default=None,
         description="a reference vehicle (preset name, variant name or variant id, not one of "
-        "the variants): in every condition each evaluator drives it first, labelled "
-        "'Reference' and never blinded, then the session's vehicles; 4 on the scale means "
+        "the variants; rating sessions only, a 422 for the other kinds): in every condition "
+        "each evaluator drives it first, labelled 'Reference' and never blinded, then the "
+        "session's vehicles (with replicates: again in every round); 4 on the scale means "
         "'as good as the reference'",
     )
     score_reference: StrictBool = Field(
@@ -87,8 +153,17 @@ class SessionCreate(RequestModel):
     )
     replicates: Replicates = Field(
         default=1,
-        description="how many times each evaluator drives and scores every trial (1–3); the "
-        "replicates are spread through the randomized order, never back to back",
+        description="how many times each evaluator drives and scores every trial (1–3), or "
+        "answers each condition's set (difference tests); the replicates are spread through "
+        "the randomized order, never back to back",
+    )
+    attribute: IndicatorName | None = Field(
+        default=None,
+        description="paired comparison and staircase: the indicator asked about ('which has "
+        "more jerk?'), one of every chosen condition's indicators",
+    )
+    staircase: StaircaseIn | None = Field(
+        default=None, description="staircase sessions: the parameter, its range, the step rule"
     )
     seed: Seed | None = Field(default=None, description="order seed; default: random")
 
@@ -128,6 +203,11 @@ class SessionOut(BaseModel):
     name: str
     description: str
     status: SessionStatus
+    kind: SessionKind
+    attribute: str | None = Field(
+        description="the indicator a paired comparison or staircase asks about"
+    )
+    staircase: dict[str, Any] | None = Field(description="a staircase session's settings")
     blinded: bool
     engineering_readouts: bool
     allow_scoring_without_drive: bool
@@ -166,9 +246,10 @@ class SessionCreated(SessionOut):
 
 
 class ProgressColumn(BaseModel):
-    """One column of the progress matrix: a session variant × condition."""
+    """One column of the progress matrix: a session variant × condition × replicate, or (a
+    session of sets) a condition's set × replicate."""
 
-    session_variant_id: int
+    session_variant_id: int | None = Field(description="null for a column of sets")
     label: str
     condition: str
     reference: bool = Field(default=False, description="the reference vehicle's column")
@@ -250,6 +331,11 @@ class TrialOut(BaseModel):
     vehicle_label: str
     vehicle_name: str | None
     condition: ConditionOut
+    set_id: int | None = Field(
+        description="the set of drives this drive belongs to (difference tests; null: a rated "
+        "trial)"
+    )
+    slot: int | None = Field(description="its place in the set: 0 is Drive 1 (null: a rated trial)")
     replicate: int | None = Field(
         description="the repetition of this vehicle × condition (admin only: evaluators see "
         "replicates as separate trials, null)"
@@ -307,6 +393,7 @@ class MeOut(BaseModel):
     session_id: int
     session_name: str
     session_status: SessionStatus
+    session_kind: SessionKind
     blinded: bool
     engineering_readouts: bool
     reference: str | None = Field(
@@ -315,6 +402,7 @@ class MeOut(BaseModel):
         "scale means 'as good as the reference you just drove'",
     )
     score_reference: bool = Field(default=False, description="the reference is scored too")
+    allow_scoring_without_drive: bool
     scale: ScaleOut
     trials_total: int = Field(description="trials that take scores")
     trials_complete: int

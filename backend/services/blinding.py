@@ -7,6 +7,10 @@ or variant) is seen by the admin always and by the session's evaluators only whe
 is not blinded. The session's reference vehicle is never blinded: everyone sees it as
 ``Reference`` with its name. An evaluator never sees another session's vehicles at all; that
 is the access check of :func:`backend.services.sessions.check_access`, made before.
+
+A drive of a set (a difference test's, a staircase's) shows its evaluator neither the label nor
+the name, only its number in the set ("Drive 2"): the label would tell which drives are the
+same vehicle. (Sessions of sets have no reference vehicle.)
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from backend.auth import Principal
-from backend.models import EvaluationSession, SessionVariant
+from backend.models import EvaluationSession, SessionVariant, Trial
 from backend.vehicles import session_variant_spec
 
 
@@ -41,11 +45,17 @@ def may_see_vehicles(principal: Principal, session: EvaluationSession) -> bool:
 
 
 def visible_vehicle(
-    principal: Principal, session: EvaluationSession, session_variant: SessionVariant
+    principal: Principal,
+    session: EvaluationSession,
+    session_variant: SessionVariant,
+    trial: Trial | None = None,
 ) -> VisibleVehicle:
-    """``session_variant`` (a vehicle of ``session``) as ``principal`` may see it."""
+    """``session_variant`` (a vehicle of ``session``) as ``principal`` may see it; driven in
+    ``trial``, a drive of a set, as "Drive n" only to its evaluator."""
     if session_variant.session_id != session.id:
         raise ValueError(f"session variant {session_variant.id} is not in session {session.id}")
+    if trial is not None and trial.set_id is not None and not principal.is_admin:
+        return VisibleVehicle(label=f"Drive {trial.slot + 1}", name=None)
     seen = session_variant.reference or may_see_vehicles(principal, session)
     name = session_variant_spec(session_variant).name if seen else None
     return VisibleVehicle(

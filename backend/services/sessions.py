@@ -32,7 +32,15 @@ from sqlalchemy.orm import Session, contains_eager, selectinload
 
 from backend.auth import AuthError, Principal, hash_token, new_token
 from backend.catalog import condition_out, scale_out, validate_condition_ids, validate_indicator
-from backend.domain import SESSION_TRANSITIONS, CiMethod, SessionStatus, TrialState
+from backend.domain import (
+    DIFFERENCE_KINDS,
+    SESSION_TRANSITIONS,
+    SET_KINDS,
+    CiMethod,
+    SessionKind,
+    SessionStatus,
+    TrialState,
+)
 from backend.errors import FieldError
 from backend.models import (
     EvaluationSession,
@@ -42,11 +50,13 @@ from backend.models import (
     SessionCondition,
     SessionVariant,
     Trial,
+    TrialSet,
     utcnow,
 )
 from backend.ordering import REFERENCE_LABEL, blind_labels, replicated_order
 from backend.schemas import (
     DEFAULT_EVALUATORS,
+    AnswerIn,
     CategoryMeanOut,
     CellOut,
     EvaluatorIn,
@@ -62,11 +72,14 @@ from backend.schemas import (
     SessionCreated,
     SessionOut,
     SessionVariantOut,
+    SetOut,
     TraceOut,
     TrialOut,
     VariantRef,
 )
 from backend.schemas.cues import CueProfile
+from backend.services import sets as set_service
+from backend.services import staircase as staircase_service
 from backend.services.blinding import VisibleVehicle, visible_vehicle
 from backend.services.cells import (
     CI_DESCRIPTIONS,
@@ -198,10 +211,13 @@ class _TrialRow(NamedTuple):
     replicate: int
     finished_at: datetime | None
     n_scores: int
+    set_id: int | None = None
+    answered: bool = False
 
 
 def _trial_rows(db: Session, session_id: int) -> list[_TrialRow]:
-    """Every trial of a session with the number of its scores."""
+    """Every trial of a session with the number of its scores (and, a drive of a set,
+    whether the set is answered)."""
     query = (
         select(
             Trial.id,
@@ -211,11 +227,14 @@ def _trial_rows(db: Session, session_id: int) -> list[_TrialRow]:
             Trial.replicate,
             Trial.finished_at,
             func.count(Score.id),
+            Trial.set_id,
+            TrialSet.answer.is_not(None),
         )
         .join(Evaluator, Trial.evaluator_id == Evaluator.id)
         .outerjoin(Score, Score.trial_id == Trial.id)
+        .outerjoin(TrialSet, Trial.set_id == TrialSet.id)
         .where(Evaluator.session_id == session_id)
-        .group_by(Trial.id)
+        .group_by(Trial.id, TrialSet.id)
     )
     return [_TrialRow(*row) for row in db.execute(query)]
 
@@ -230,6 +249,10 @@ def trial_state(condition_id: str, finished_at: datetime | None, n_scores: int) 
 
 
 def _row_state(row: _TrialRow) -> TrialState:
+    if row.set_id is not None:  # a drive of a set: scored once the set is answered
+        if row.answered:
+            return TrialState.SCORED
+        return TrialState.DRIVEN if row.finished_at is not None else TrialState.PENDING
     return trial_state(row.condition_id, row.finished_at, row.n_scores)
 
 
@@ -275,6 +298,9 @@ def session_out(db: Session, session: EvaluationSession) -> SessionOut:
         name=session.name,
         description=session.description,
         status=session.status,
+        kind=session.kind,
+        attribute=(session.design or {}).get("attribute"),
+        staircase=(session.design or {}).get("staircase"),
         blinded=session.blinded,
         engineering_readouts=session.engineering_readouts,
         allow_scoring_without_drive=session.allow_scoring_without_drive,
@@ -302,8 +328,14 @@ def _trial_out(
     scores = {s.indicator: s.value for s in trial.scores}
     comments = {s.indicator: s.comment for s in trial.scores if s.comment}
     condition = CONDITIONS[trial.condition_id]
-    vehicle = visible_vehicle(principal, session, trial.session_variant)
+    vehicle = visible_vehicle(principal, session, trial.session_variant, trial)
     scored = trial.session_variant.scored
+    in_set = trial.trial_set
+    complete = (
+        in_set.answer is not None
+        if in_set is not None
+        else scored and len(scores) >= len(condition.indicators)
+    )
     return TrialOut(
         id=trial.id,
         position=trial.position,
@@ -312,6 +344,8 @@ def _trial_out(
         vehicle_label=vehicle.label,
         vehicle_name=vehicle.name,
         condition=condition_out(condition),
+        set_id=trial.set_id,
+        slot=trial.slot if trial.set_id is not None else None,
         replicate=trial.replicate if principal.is_admin else None,
         started_at=trial.started_at,
         finished_at=trial.finished_at,
@@ -328,7 +362,7 @@ def _trial_out(
         comments=comments,
         reference=vehicle.reference,
         scored=scored,
-        complete=scored and len(scores) >= len(condition.indicators),
+        complete=complete,
         drive_running=running,
     )
 
@@ -379,6 +413,12 @@ def create_session(db: Session, body: SessionCreate, base_url: str) -> SessionCr
         if key in seen:
             raise FieldError(f"variants[{index}]", f"same vehicle as variants[{seen[key]}]")
         seen[key] = index
+    if body.reference is not None and body.kind != SessionKind.RATING:
+        raise FieldError(
+            "reference",
+            f"a {body.kind.value} session has no reference vehicle: its drives are compared "
+            "with each other; only a rating session (kind rating) drives a reference first",
+        )
     reference = None
     if body.reference is not None:
         reference = resolve_vehicle(db, body.reference, "reference")
@@ -390,7 +430,24 @@ def create_session(db: Session, body: SessionCreate, base_url: str) -> SessionCr
             )
     elif body.score_reference:
         raise FieldError("score_reference", "needs a reference vehicle (reference)")
-    if body.replicates > 1 and reference is None and len(specs) * len(condition_ids) < 2:
+    design: dict[str, Any] | None = None
+    if body.staircase is not None and body.kind != SessionKind.STAIRCASE:
+        raise FieldError("staircase", "only a staircase session has a staircase; leave it out")
+    if body.kind in DIFFERENCE_KINDS:
+        set_service.check_difference_design(body, len(specs), condition_ids)
+        design = {"attribute": body.attribute} if body.attribute is not None else {}
+    elif body.kind == SessionKind.STAIRCASE:
+        design = staircase_service.check_design(body, specs, condition_ids)
+    elif body.attribute is not None:
+        raise FieldError(
+            "attribute", "only a paired comparison or a staircase asks about an attribute"
+        )
+    if (
+        body.kind == SessionKind.RATING
+        and body.replicates > 1
+        and reference is None
+        and len(specs) * len(condition_ids) < 2
+    ):
         raise FieldError(
             "replicates",
             "one vehicle in one condition: its replicates could only be driven back to back; "
@@ -407,7 +464,9 @@ def create_session(db: Session, body: SessionCreate, base_url: str) -> SessionCr
         allow_scoring_without_drive=body.allow_scoring_without_drive,
         cues=body.cues.model_dump() if body.cues is not None else None,
         score_reference=body.score_reference,
+        kind=body.kind,
         replicates=body.replicates,
+        design=design,
         seed=seed,
     )
     session.all_variants = [
@@ -445,15 +504,22 @@ def create_session(db: Session, body: SessionCreate, base_url: str) -> SessionCr
             gender=member.gender,
             token_hash=hash_token(token),
         )
-        order = replicated_order(
-            seed, position, len(specs), condition_ids, body.replicates, reference is not None
-        )
-        evaluator.trials = [
-            Trial(position=k, session_variant=session.all_variants[v], condition_id=c, replicate=r)
-            for k, (v, c, r) in enumerate(order)
-        ]
+        if body.kind == SessionKind.RATING:
+            order = replicated_order(
+                seed, position, len(specs), condition_ids, body.replicates, reference is not None
+            )
+            evaluator.trials = [
+                Trial(
+                    position=k, session_variant=session.all_variants[v], condition_id=c, replicate=r
+                )
+                for k, (v, c, r) in enumerate(order)
+            ]
         session.evaluators.append(evaluator)
         tokens.append(token)
+    if body.kind in DIFFERENCE_KINDS:
+        set_service.build_difference_sets(session, session.evaluators, body.kind)
+    elif body.kind == SessionKind.STAIRCASE:
+        staircase_service.build_first_pairs(session, session.evaluators)
     db.add(session)
     db.commit()
     invites = [_invite(base_url, e, t) for e, t in zip(session.evaluators, tokens, strict=True)]
@@ -543,7 +609,9 @@ def progress(db: Session, session_id: int) -> ProgressOut:
     :class:`~backend.domain.TrialState`; a drive-only reference's columns are shown
     (``scored`` false) but not counted."""
     session = load_session(db, session_id)
-    states = {
+    if session.kind in SET_KINDS:
+        return _set_progress(db, session)
+    states: dict[tuple[int, int | None, str, int], TrialState] = {
         (r.evaluator_id, r.session_variant_id, r.condition_id, r.replicate): _row_state(r)
         for r in _trial_rows(db, session_id)
     }
@@ -576,6 +644,42 @@ def progress(db: Session, session_id: int) -> ProgressOut:
     )
 
 
+def _set_progress(db: Session, session: EvaluationSession) -> ProgressOut:
+    """Evaluators × (condition × replicate) of a session of sets: ``scored`` (answered),
+    ``partial`` (some drives driven), ``driven`` (all, not answered) or ``pending``."""
+    rows = _trial_rows(db, session.id)
+    by_set: dict[tuple[int, str, int], list[_TrialRow]] = {}
+    for r in rows:
+        by_set.setdefault((r.evaluator_id, r.condition_id, r.replicate), []).append(r)
+
+    def state(drives: list[_TrialRow] | None) -> TrialState:
+        if not drives:
+            return TrialState.PENDING
+        if drives[0].answered:
+            return TrialState.SCORED
+        driven = sum(1 for d in drives if d.finished_at is not None)
+        if driven == len(drives):
+            return TrialState.DRIVEN
+        return TrialState.PARTIAL if driven else TrialState.PENDING
+
+    order = {c: i for i, c in enumerate(session.condition_ids)}
+    keys = sorted({(c, k) for _, c, k in by_set}, key=lambda x: (x[1], order.get(x[0], 0)))
+    columns = [
+        ProgressColumn(session_variant_id=None, label="Set", condition=c, replicate=k)
+        for c, k in keys
+    ]
+    matrix = [[state(by_set.get((e.id, c, k))) for c, k in keys] for e in session.evaluators]
+    scored = sum(row.count(TrialState.SCORED) for row in matrix)
+    return ProgressOut(
+        session_id=session.id,
+        evaluators=[EvaluatorOut.model_validate(e) for e in session.evaluators],
+        columns=columns,
+        matrix=matrix,
+        scored_cells=scored,
+        total_cells=len(columns) * len(session.evaluators),
+    )
+
+
 # --- evaluators: trials and scores --------------------------------------------------------
 
 
@@ -591,10 +695,12 @@ def me(db: Session, evaluator: Evaluator) -> MeOut:
         session_id=session.id,
         session_name=session.name,
         session_status=session.status,
+        session_kind=session.kind,
         blinded=session.blinded,
         engineering_readouts=session.engineering_readouts,
         reference=session_variant_spec(reference).name if reference is not None else None,
         score_reference=session.score_reference,
+        allow_scoring_without_drive=session.allow_scoring_without_drive,
         scale=scale_out(),
         trials_total=len(rows),
         trials_complete=sum(1 for r in rows if _row_state(r) == TrialState.SCORED),
@@ -612,7 +718,11 @@ def list_trials(
         select(Trial)
         .join(Evaluator, Trial.evaluator_id == Evaluator.id)
         .where(Evaluator.session_id == session_id)
-        .options(selectinload(Trial.scores), selectinload(Trial.score_history))
+        .options(
+            selectinload(Trial.scores),
+            selectinload(Trial.score_history),
+            selectinload(Trial.trial_set),
+        )
         .order_by(Evaluator.position, Trial.position)
     )
     if principal.evaluator is not None:
@@ -638,7 +748,7 @@ def trial_trace(
         raise AuthError(status.HTTP_403_FORBIDDEN, f"trial {trial_id} is not yours")
     if trial.trace_path is None or not store.exists(trial.trace_path):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"trial {trial_id} has no recorded trace")
-    vehicle = visible_vehicle(principal, session, trial.session_variant)
+    vehicle = visible_vehicle(principal, session, trial.session_variant, trial)
     trace = trace_out(store, trial.trace_path, trial.condition_id, points)
     return trace.model_copy(update={"vehicle_label": vehicle.label, "vehicle_name": vehicle.name})
 
@@ -773,6 +883,13 @@ def put_scores(
                 f"scores[{index}].trial_id: trial {trial.id} drives the reference vehicle, "
                 "which this session does not score: it is driven for comparison only",
             )
+        if trial.set_id is not None:
+            raise HTTPException(
+                status.HTTP_409_CONFLICT,
+                f"scores[{index}].trial_id: trial {trial.id} is a drive of a set: answer the "
+                f"set (POST /api/sessions/{session_id}/sets/{trial.set_id}/answer), it has "
+                "no scores",
+            )
         if trial.finished_at is None and not session.allow_scoring_without_drive:
             raise HTTPException(
                 status.HTTP_409_CONFLICT,
@@ -808,6 +925,28 @@ def put_scores(
     db.commit()
     written = scores(db, session_id, evaluator.id, ids)
     return scores_out(Principal(evaluator=evaluator), session, written)
+
+
+def list_sets(db: Session, session_id: int, principal: Principal) -> list[SetOut]:
+    """An evaluator's own sets of drives in their order; the admin gets everyone's."""
+    check_access(principal, session_id)
+    session = load_session(db, session_id)
+    return set_service.list_sets(db, session, principal)
+
+
+def answer_set(
+    db: Session, session_id: int, set_id: int, evaluator: Evaluator, body: AnswerIn
+) -> SetOut:
+    """Store the evaluator's answer to their set (one transaction; answers are final)."""
+    principal = Principal(evaluator=evaluator)
+    check_access(principal, session_id)
+    session = load_session(db, session_id, lock="share")
+    trial_set = set_service.load_set(db, session, set_id, evaluator)
+    set_service.record_answer(session, trial_set, body)
+    if session.kind == SessionKind.STAIRCASE:
+        staircase_service.after_answer(db, session, evaluator)
+    db.commit()
+    return set_service.set_out(principal, session, trial_set)
 
 
 # --- results (admin) ----------------------------------------------------------------------

@@ -4,11 +4,13 @@
 import { ApiError } from "../common/api.js";
 import { byId, errorBox, h } from "../common/dom.js";
 import { api, clearToken, setToken, token } from "./client.js";
+import { discriminationPage } from "./discrimination.js";
 import { panelPage } from "./panel.js";
 import { progressPage } from "./progress.js";
 import { replayPage } from "./replay.js";
 import { resultsPage } from "./results.js";
 import { sessionPage, sessionsPage } from "./sessions.js";
+import { staircasePage } from "./staircase.js";
 import { sweepPage, sweepsPage } from "./sweeps.js";
 import { vehiclesPage } from "./vehicles.js";
 
@@ -30,6 +32,8 @@ const ROUTES = [
   [/^#\/sessions\/(\d+)\/results(?:\?(.*))?$/, (m) => resultsPage(main, Number(m[1]), m[2] || "")],
   [/^#\/sessions\/(\d+)\/replay$/, (m) => replayPage(main, Number(m[1]))],
   [/^#\/sessions\/(\d+)\/panel(?:\?(.*))?$/, (m) => panelPage(main, Number(m[1]), m[2] || "")],
+  [/^#\/sessions\/(\d+)\/discrimination(?:\?(.*))?$/, (m) => discriminationPage(main, Number(m[1]), m[2] || "")],
+  [/^#\/sessions\/(\d+)\/staircase$/, (m) => staircasePage(main, Number(m[1]))],
   [/^#\/vehicles$/, () => vehiclesPage(main)],
   [/^#\/sweeps$/, () => sweepsPage(main)],
   [/^#\/sweeps\/(\d+)$/, (m) => sweepPage(main, Number(m[1]))],

@@ -29,6 +29,8 @@ import { trialsSection } from "./trials.js";
  * @property {string} name
  * @property {string} description
  * @property {"draft" | "open" | "closed"} status
+ * @property {"rating" | "triangle" | "duo_trio" | "paired" | "staircase"} kind
+ * @property {string | null} attribute
  * @property {boolean} blinded
  * @property {boolean} engineering_readouts
  * @property {boolean} allow_scoring_without_drive
@@ -62,6 +64,69 @@ import { trialsSection } from "./trials.js";
  */
 
 /** @typedef {(session?: Session) => unknown} Refresh */
+
+/**
+ * What each kind of session asks, as the form and the session page say it.
+ * @type {Record<string, string>}
+ */
+const KINDS = {
+  rating: "Rating: every vehicle × condition driven and scored 1–7",
+  triangle: "Triangle test (ISO 4120): three drives, two of the same vehicle; which is different?",
+  duo_trio: "Duo–trio: a reference drive, then two; which is the reference's vehicle?",
+  paired: "Paired comparison: two drives; which has more of an attribute?",
+  staircase: "Staircase (just-noticeable difference): pairs of a standard and a comparison drive of one parameter",
+};
+
+/**
+ * The pages of a session's results, by its kind.
+ * @param {Session} session
+ */
+function resultLinks(session) {
+  const id = session.id;
+  if (session.kind === "rating") {
+    return [h("a", { href: `#/sessions/${id}/results` }, "Results"), h("a", { href: `#/sessions/${id}/panel` }, "Panel performance")];
+  }
+  if (session.kind === "staircase") return [h("a", { href: `#/sessions/${id}/staircase` }, "Result")];
+  return [h("a", { href: `#/sessions/${id}/discrimination` }, "Result")];
+}
+
+/**
+ * The staircase's fields: the parameter, its standard and comparison values, the step rule.
+ */
+function staircaseFields() {
+  /** @type {[string, string, Record<string, unknown>][]} */
+  const specs = [
+    ["parameter", "Parameter path", { value: "vcu.antijerk_time_constant_s", size: 36 }],
+    ["standard", "Standard value", { type: "number", step: "any", value: 0.04 }],
+    ["comparison", "Comparison at level 1 (the far end of the range)", { type: "number", step: "any", value: 0.24 }],
+    ["start_level", "Start level (0–1)", { type: "number", step: "any", min: 0, max: 1, value: 1 }],
+    ["step", "Step down after a right answer", { type: "number", step: "any", min: 0.005, max: 0.5, value: 0.05 }],
+    ["target", "Target proportion right", { type: "number", step: "any", min: 0.55, max: 0.95, value: 0.75 }],
+    ["max_reversals", "Stop after reversals", { type: "number", min: 2, max: 60, value: 12 }],
+    ["max_trials", "or pairs", { type: "number", min: 5, max: 300, value: 80 }],
+  ];
+  const inputs = specs.map(([key, , attrs]) => h("input", { name: `staircase-${key}`, ...attrs }));
+  const more = h("select", { name: "staircase-more" }, h("option", { value: "comparison" }, "the comparison"), h("option", { value: "standard" }, "the standard"));
+  const element = h(
+    "fieldset",
+    { id: "staircase-fields", hidden: true },
+    h("legend", {}, "Staircase (weighted up-down)"),
+    specs.map(([, label], i) => h("label", {}, `${label} `, inputs[i])),
+    h("label", {}, "Expected to have more of the attribute: ", more),
+    h("p", { class: "muted small" }, "One vehicle and one condition; each pair is the standard and the comparison at the current level in a random order. After a right answer the level goes down by the step, after a wrong one up by step × target / (1 − target)."),
+  );
+  const value = () => {
+    /** @type {Record<string, unknown>} */
+    const out = { more: more.value };
+    specs.forEach(([key], i) => {
+      const text = inputs[i].value.trim();
+      if (text === "") return;
+      out[key] = key === "parameter" ? text : Number(text);
+    });
+    return out;
+  };
+  return { element, value };
+}
 
 /**
  * @param {number} done
@@ -150,7 +215,7 @@ function sessionRow(session, reload) {
       { class: "actions" },
       statusButtons(session, reload),
       h("a", { href: `#/sessions/${session.id}/progress` }, "Progress"),
-      h("a", { href: `#/sessions/${session.id}/results` }, "Results"),
+      resultLinks(session),
       h("button", { type: "button", class: "danger", onclick: guarded(async () => (await confirmDelete(session)) && reload()) }, "Delete"),
     ),
   );
@@ -420,12 +485,27 @@ function createForm(vehicles, matrix, onCreated, preselected = []) {
   );
   const scoreReference = h("input", { type: "checkbox", name: "score_reference" });
   const replicates = h("input", { type: "number", name: "replicates", min: 1, max: 3, value: 1, size: 3 });
+  const kind = h("select", { name: "kind", id: "session-kind" }, Object.entries(KINDS).map(([value, text]) => h("option", { value }, text)));
+  const indicators = [...new Set(matrix.categories.flatMap((c) => c.indicators))];
+  const attribute = h("select", { name: "attribute", id: "session-attribute" }, indicators.map((i) => h("option", { value: i }, i.replaceAll("_", " "))));
+  const attributeRow = h("label", { hidden: true }, "Attribute asked about ", attribute, h("span", { class: "muted" }, " (“which has more …?”; in a paired comparison the second vehicle chosen is the one expected to have more)"));
+  const staircase = staircaseFields();
+  const kindNote = h("p", { class: "muted small", hidden: true }, "A difference test compares exactly two vehicles, blind: its drives are shown as “Drive 1/2/3” only, the serving orders counterbalanced over the evaluators; each evaluator answers one set per condition and replicate.");
+  kind.addEventListener("change", () => {
+    attributeRow.hidden = kind.value !== "paired" && kind.value !== "staircase";
+    kindNote.hidden = kind.value === "rating" || kind.value === "staircase";
+    staircase.element.hidden = kind.value !== "staircase";
+  });
   const form = h(
     "form",
     { class: "card", id: "create-session", novalidate: true },
     h("h2", {}, "New evaluation session"),
     h("label", {}, "Name ", name),
     h("label", {}, "Description ", description),
+    h("label", {}, "Kind ", kind),
+    kindNote,
+    attributeRow,
+    staircase.element,
     h("fieldset", {}, h("legend", {}, "Vehicle variants"), variantBoxes),
     h(
       "fieldset",
@@ -449,9 +529,11 @@ function createForm(vehicles, matrix, onCreated, preselected = []) {
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
     clear(errors);
+    /** @type {Record<string, unknown>} */
     const body = {
       name: name.value,
       description: description.value,
+      kind: kind.value,
       variants: variantInputs.filter((b) => b.checked).map((b) => (/^\d+$/.test(b.value) ? Number(b.value) : b.value)),
       conditions: picker.selected(),
       evaluators: panel.values(),
@@ -463,6 +545,8 @@ function createForm(vehicles, matrix, onCreated, preselected = []) {
       score_reference: Boolean(reference.value) && scoreReference.checked,
       replicates: Number(replicates.value),
     };
+    if (kind.value === "paired" || kind.value === "staircase") body.attribute = attribute.value;
+    if (kind.value === "staircase") body.staircase = staircase.value();
     try {
       const created = await api("/api/sessions", { method: "POST", body });
       rememberInvites(created.id, created.invites);
@@ -554,6 +638,7 @@ export async function sessionPage(main, id) {
       { class: "card" },
       h("h1", {}, session.name, " ", h("span", { class: `status ${session.status}` }, session.status)),
       session.description ? h("p", {}, session.description) : null,
+      h("p", { id: "session-kind" }, KINDS[session.kind] || session.kind, session.attribute ? ` — attribute: ${session.attribute.replaceAll("_", " ")}` : ""),
       h("p", {}, `Blinded: ${session.blinded ? "yes" : "no"} · engineering readouts: ${session.engineering_readouts ? "shown" : "hidden"} · scoring ${session.allow_scoring_without_drive ? "allowed before the drive" : "after the drive"} · seed ${session.seed} · ${session.conditions.length} conditions · ${session.replicates} replicate${session.replicates === 1 ? "" : "s"} · `, completeness(session)),
       h("p", { id: "session-cues" }, `Cues: ${cuesText(session.cues)}`),
       h(
@@ -561,8 +646,7 @@ export async function sessionPage(main, id) {
         { class: "actions" },
         statusButtons(session, refresh),
         h("a", { href: `#/sessions/${id}/progress` }, "Progress"),
-        h("a", { href: `#/sessions/${id}/results` }, "Results"),
-        h("a", { href: `#/sessions/${id}/panel` }, "Panel performance"),
+        resultLinks(session),
         h("a", { href: `#/sessions/${id}/replay` }, "Trial replay"),
         h("button", { type: "button", class: "danger", onclick: async () => (await confirmDelete(session)) && (location.hash = "#/sessions") }, "Delete"),
       ),

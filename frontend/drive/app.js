@@ -14,6 +14,7 @@
 // and the pedal-to-photon latency) comes with the drive info.
 
 import { byId, query } from "../common/dom.js";
+import { goToNextDrive, renderAnswer, submitAnswer } from "./answer.js";
 import { api, inviteToken, problem } from "./client.js";
 import {
   clearNotice,
@@ -174,6 +175,7 @@ function sessionStatus(status) {
   }
   renderCondition();
   renderScoring();
+  renderAnswer();
 }
 
 /**
@@ -194,6 +196,7 @@ function linkEnded(code) {
   showBanner(standing);
   renderControls();
   renderScoring();
+  renderAnswer();
 }
 
 /**
@@ -229,7 +232,7 @@ function onMessage(message) {
       keyboard.clear();
       if (was === "driving") {
         clearNotice();
-        state.outcome = outcomeOf(message, state.aborting);
+        state.outcome = outcomeOf(message, state.aborting, state.current !== null && state.current.set_id !== null);
         if (message.error) console.warn("drive not stored:", message.error);
         if (message.analysis_error) console.info("drive analysis:", message.analysis_error);
       }
@@ -248,10 +251,12 @@ function onMessage(message) {
     if (message.phase === "finished" && was === "driving") {
       loadTrials().then(() => {
         renderScoring();
+        renderAnswer();
         focusScoring();
       });
     }
     renderScoring();
+    renderAnswer();
   } else if (message.type === "state") {
     state.lastState = message;
     cues.onState(message);
@@ -316,6 +321,7 @@ onTrialChosen((trial) => {
   clearNotice();
   renderCondition();
   renderScoring();
+  renderAnswer();
   showBanner("");
   driveClosedBySession = false;
   connectDrive(trial);
@@ -369,6 +375,8 @@ const volume = byId("sound-volume", HTMLInputElement);
 volume.addEventListener("input", () => cues.sound.setVolume(Number(volume.value)));
 const mute = byId("sound-mute", HTMLInputElement);
 mute.addEventListener("change", () => cues.sound.setMuted(mute.checked));
+byId("answer", HTMLFormElement).addEventListener("submit", submitAnswer);
+byId("next-drive").addEventListener("click", goToNextDrive);
 
 async function main() {
   renderControls();

@@ -98,8 +98,10 @@ export function clearNotice() {
  * What became of the drive that just ended, in plain words, from the drive message `info`.
  * @param {import("./connection.js").DriveInfo} info
  * @param {boolean} aborted the evaluator pressed Abort
+ * @param {boolean} [inSet] a drive of a set, answered with its set instead of scored
  */
-export function outcomeOf(info, aborted) {
+export function outcomeOf(info, aborted, inSet = false) {
+  if (info.phase === "finished" && inSet) return "Drive stored. Drive the set's other drives, then answer below.";
   if (info.phase === "finished") {
     if (info.protocol_ok === false) return offProtocol(info);
     if (info.analysis_error) {
@@ -136,7 +138,7 @@ export function renderControls() {
   else if (state.outcome) text = state.outcome;
   else if (state.current && state.current.finished_at && state.current.scored === false) {
     text = "Reference driven before: drive it again to feel it once more, or go on.";
-  } else if (state.current && state.current.finished_at) text = "Driven before: score it or drive it again.";
+  } else if (state.current && state.current.finished_at) text = state.current.set_id === null ? "Driven before: score it or drive it again." : "Driven before: drive it again, or go on with the set.";
   const now = performance.now();
   for (const slot of /** @type {NoticeSlot[]} */ (["link", "server", "viewer", "cues"])) {
     const shown = notices.get(slot);

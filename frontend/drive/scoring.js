@@ -186,7 +186,9 @@ export function renderScoring() {
   const trial = state.current;
   renderReferenceNote();
   const driven = trial && (trial.finished_at || state.phase === "finished");
-  form.hidden = !driven || state.phase === "driving" || (trial !== null && trial.scored === false);
+  // a drive of a set is answered with its set (answer.js), not scored; a drive-only reference
+  // is not scored either
+  form.hidden = !driven || state.phase === "driving" || (trial !== null && (trial.scored === false || trial.set_id !== null));
   if (form.hidden || !trial) return;
   const me = /** @type {Me} */ (state.me);
   const closed = closedText(me, trial);

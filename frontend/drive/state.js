@@ -19,6 +19,9 @@
  * @property {number} session_id
  * @property {string} session_name
  * @property {"draft" | "open" | "closed"} session_status
+ * @property {"rating" | "triangle" | "duo_trio" | "paired" | "staircase"} session_kind rating:
+ *   score each trial; the others: drive sets of drives and answer a question about each set
+ * @property {boolean} allow_scoring_without_drive
  * @property {boolean} engineering_readouts show acceleration while driving
  * @property {string | null} [reference] the session's reference vehicle (null: none): 4 on the
  *   scale is "as good as the reference"
@@ -60,6 +63,8 @@
  * @property {string} vehicle_label
  * @property {string | null} vehicle_name
  * @property {Condition} condition
+ * @property {number | null} set_id the set of drives it belongs to (null: a rated trial)
+ * @property {number | null} slot its place in the set (0: Drive 1)
  * @property {string | null} finished_at
  * @property {boolean | null} protocol_ok the stored drive followed its condition (null: unknown)
  * @property {import("./connection.js").ProtocolViolation[]} protocol_violations
@@ -75,10 +80,23 @@
  */
 
 /**
+ * One of the evaluator's sets of drives (SetOut): the question, the drives, the answer.
+ * @typedef {object} DriveSet
+ * @property {number} id
+ * @property {number} position the set's place in the evaluator's order (0 first)
+ * @property {string} question
+ * @property {number[]} choices the drive numbers the answer may name
+ * @property {{ drive: number, trial_id: number, driven: boolean }[]} drives
+ * @property {boolean} ready it may be answered now
+ * @property {number | null} answer the drive chosen
+ */
+
+/**
  * @typedef {object} PageState
  * @property {string | null} token the invite token
  * @property {Me | null} me
  * @property {Trial[]} trials
+ * @property {DriveSet[]} sets the sets of drives (sessions other than rating)
  * @property {Trial | null} current the selected trial
  * @property {DriveConnection | null} connection the selected trial's drive socket
  * @property {DriveInfo | null} drive the latest drive info message
@@ -101,6 +119,7 @@ export const state = {
   token: null,
   me: null,
   trials: [],
+  sets: [],
   current: null,
   connection: null,
   drive: null,

@@ -378,7 +378,7 @@ def panel_with_json(
     """:func:`panel` and its JSON (kept with it in the cache)."""
     session = rating_session(db, session_id)
     check_condition(session, condition)
-    database = db.get_bind().url.render_as_string(hide_password=True)
+    database = db.get_bind().engine.url.render_as_string(hide_password=True)
     key = (database, session_id, condition, include_nonconforming, rules)
     stamp = fingerprint(db, session_id, include_nonconforming, condition)
     with _cache_lock:
