@@ -91,8 +91,9 @@ def test_dashboard_session_to_results(browser, live: Live) -> None:
         tokens=tokens,
         variant_name="slow anti-jerk",
     )
-    seed.submit_scores(live.http, seeded)
+    # the drives first: the session (made in the form) is scored after each trial's drive
     seed.seed_drive_metrics(live.app.state.session_factory, seeded, ["response_delay_s"])
+    seed.submit_scores(live.http, seeded)
 
     page.goto(f"{live.base_url}/admin#/sessions/{session_id}/results")
     page.wait_for_selector("#main[data-ready=results]")
