@@ -107,7 +107,9 @@ class SessionCreate(RequestModel):
     reference's vehicle?) or ``paired`` (two drives; which has more of ``attribute``? The
     second vehicle is the one expected to have more). The difference tests are blind, their
     drives labelled "Drive 1/2/3" only, the serving orders counterbalanced over the
-    evaluators; each evaluator answers one set per condition and replicate.
+    evaluators; each evaluator answers one set per condition and replicate. ``staircase``:
+    the just-noticeable difference of one parameter of one vehicle in one condition, pairs of
+    a standard and a comparison drive whose level follows each answer (``staircase``).
     """
 
     name: LongName
