@@ -138,17 +138,14 @@ def migrated_database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Ite
         yield from _postgres_database(request.getfixturevalue("_postgres_template"))
 
 
-@pytest.fixture
-def settings(migrated_database_url: str, tmp_path: Path) -> Settings:
-    """Settings for an isolated studio: own database (migrated), trace directory, no
-    frontend."""
+def _settings(database_url: str, directory: Path) -> Settings:
     return Settings(
-        database_url=migrated_database_url,
+        database_url=database_url,
         admin_token=SecretStr(ADMIN_TOKEN),
         public_url="http://studio.test",
         allowed_hosts=TEST_HOSTS,
-        traces_dir=tmp_path / "traces",
-        frontend_dir=tmp_path / "frontend",
+        traces_dir=directory / "traces",
+        frontend_dir=directory / "frontend",
         run_progress_interval_s=0.05,
         # the API tests try wrong tokens on many routes on purpose; the failed-login throttle
         # has tests of its own (tests/backend/test_limits.py)
@@ -157,10 +154,44 @@ def settings(migrated_database_url: str, tmp_path: Path) -> Settings:
 
 
 @pytest.fixture
+def settings(migrated_database_url: str, tmp_path: Path) -> Settings:
+    """Settings for an isolated studio: own database (migrated), trace directory, no
+    frontend."""
+    return _settings(migrated_database_url, tmp_path)
+
+
+@pytest.fixture
 def client(settings: Settings) -> Iterator[TestClient]:
     """A TestClient on a freshly created (and started) app."""
     with TestClient(create_app(settings)) as test_client:
         yield test_client
+
+
+@pytest.fixture(scope="module", params=DATABASES)
+def module_client(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[TestClient]:
+    """One started app per test module and database (a SQLite file, then PostgreSQL when
+    configured): for the tests that only add sessions of their own and never need an empty
+    studio. A module uses it as its ``client`` with ``client = shared_client`` (below)."""
+    directory = tmp_path_factory.mktemp("studio")
+    if request.param == "sqlite":
+        urls: Iterator[str] = iter([f"sqlite:///{directory / 'evaluations.db'}"])
+    else:
+        urls = _postgres_database()
+    url = next(urls)
+    try:
+        with TestClient(create_app(_settings(url, directory))) as test_client:
+            yield test_client
+    finally:
+        next(urls, None)  # drops the PostgreSQL database
+
+
+@pytest.fixture
+def shared_client(module_client: TestClient) -> TestClient:
+    """The module's shared app (:func:`module_client`); a test module that imports it as
+    ``client`` runs its tests, and ``make_session``, on one app per database."""
+    return module_client
 
 
 SessionMaker = Callable[..., dict[str, Any]]

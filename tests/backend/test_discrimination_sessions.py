@@ -17,7 +17,11 @@ from backend.panel.discrimination import (
     trials_for_power,
 )
 
+from . import conftest as fixtures
 from .conftest import ADMIN, SessionMaker, bearer
+
+client = fixtures.shared_client
+"""One app per database for the whole module: its tests only add sessions of their own."""
 
 VEHICLES = ["fcv_midsize", "conventional_midsize"]
 SHORT = "tip_30_at_25"  # a short condition

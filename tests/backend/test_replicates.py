@@ -10,7 +10,11 @@ from fastapi.testclient import TestClient
 
 from backend.ordering import replicated_order, trial_order, williams_rows
 
+from . import conftest as fixtures
 from .conftest import ADMIN, SessionMaker, bearer
+
+client = fixtures.shared_client
+"""One app per database for the whole module: its tests only add sessions of their own."""
 
 CONDITIONS = ["start_30", "start_50", "tip_30_at_25", "cruise_30"]
 
@@ -153,3 +157,4 @@ def test_a_replicated_session_has_its_trials_scores_progress_and_results(
     assert Counter(c["replicate"] for c in progress["columns"]) == {1: 4, 2: 4, 3: 4}
     states = Counter(progress["matrix"][0])
     assert states["partial"] == 3 and states["pending"] == 9
+

@@ -17,7 +17,11 @@ from backend.models import TrialSet
 from backend.vehicles import trial_vehicle_spec
 from tests.app_state import app_state
 
+from . import conftest as fixtures
 from .conftest import ADMIN, SessionMaker, bearer
+
+client = fixtures.shared_client
+"""One app per database for the whole module: its tests only add sessions of their own."""
 
 PARAMETER = "vcu.antijerk_time_constant_s"
 STANDARD, COMPARISON = 0.04, 0.24
