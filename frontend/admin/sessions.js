@@ -484,6 +484,15 @@ function createForm(vehicles, matrix, onCreated, preselected = []) {
     vehicles.map((v) => h("option", { value: String(v.id) }, `${v.name} (${v.kind})`)),
   );
   const scoreReference = h("input", { type: "checkbox", name: "score_reference" });
+  const referenceChoice = h(
+    "fieldset",
+    { id: "reference-choice" },
+    h("legend", {}, "Reference vehicle"),
+    h("label", {}, "Reference ", reference),
+    " ",
+    h("label", {}, scoreReference, " score it too"),
+    h("p", { class: "muted small" }, "In every condition each evaluator drives the reference first (labelled “Reference”, never blinded), then the session's vehicles — with replicates, again in every round; rating sessions only; their score form says 4 = as good as the reference just driven and lets them drive it again. Not scored unless chosen: its trials then count toward no completeness."),
+  );
   const replicates = h("input", { type: "number", name: "replicates", min: 1, max: 3, value: 1, size: 3 });
   const kind = h("select", { name: "kind", id: "session-kind" }, Object.entries(KINDS).map(([value, text]) => h("option", { value }, text)));
   const indicators = [...new Set(matrix.categories.flatMap((c) => c.indicators))];
@@ -495,6 +504,8 @@ function createForm(vehicles, matrix, onCreated, preselected = []) {
     attributeRow.hidden = kind.value !== "paired" && kind.value !== "staircase";
     kindNote.hidden = kind.value === "rating" || kind.value === "staircase";
     staircase.element.hidden = kind.value !== "staircase";
+    // only a rating session drives a reference vehicle first (the API refuses one otherwise)
+    referenceChoice.hidden = kind.value !== "rating";
   });
   const form = h(
     "form",
@@ -507,15 +518,7 @@ function createForm(vehicles, matrix, onCreated, preselected = []) {
     attributeRow,
     staircase.element,
     h("fieldset", {}, h("legend", {}, "Vehicle variants"), variantBoxes),
-    h(
-      "fieldset",
-      { id: "reference-choice" },
-      h("legend", {}, "Reference vehicle"),
-      h("label", {}, "Reference ", reference),
-      " ",
-      h("label", {}, scoreReference, " score it too"),
-      h("p", { class: "muted small" }, "In every condition each evaluator drives the reference first (labelled “Reference”, never blinded), then the session's vehicles; their score form says 4 = as good as the reference just driven and lets them drive it again. Not scored unless chosen: its trials then count toward no completeness."),
-    ),
+    referenceChoice,
     h("fieldset", {}, h("legend", {}, "Test conditions"), picker.element),
     panel.element,
     h("label", {}, "Replicates ", replicates, h("span", { class: "muted" }, " (each evaluator drives and scores every trial 1–3 times; the repeats are spread through the order, never back to back)")),
@@ -541,8 +544,8 @@ function createForm(vehicles, matrix, onCreated, preselected = []) {
       engineering_readouts: engineering.checked,
       allow_scoring_without_drive: undriven.checked,
       cues: cues.value(),
-      reference: reference.value ? (/^\d+$/.test(reference.value) ? Number(reference.value) : reference.value) : null,
-      score_reference: Boolean(reference.value) && scoreReference.checked,
+      reference: reference.value && kind.value === "rating" ? (/^\d+$/.test(reference.value) ? Number(reference.value) : reference.value) : null,
+      score_reference: Boolean(reference.value) && kind.value === "rating" && scoreReference.checked,
       replicates: Number(replicates.value),
     };
     if (kind.value === "paired" || kind.value === "staircase") body.attribute = attribute.value;

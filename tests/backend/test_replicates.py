@@ -158,3 +158,39 @@ def test_a_replicated_session_has_its_trials_scores_progress_and_results(
     states = Counter(progress["matrix"][0])
     assert states["partial"] == 3 and states["pending"] == 9
 
+
+@pytest.mark.parametrize(
+    ("n_variants", "conditions", "replicates"),
+    [
+        (2, CONDITIONS, 3),
+        (3, CONDITIONS[:2], 2),
+        (1, CONDITIONS[:2], 3),
+        (2, CONDITIONS[:1], 3),  # one condition: the reference separates the rounds
+        (1, CONDITIONS[:1], 2),  # one vehicle in one condition: replicable with a reference
+    ],
+)
+def test_with_a_reference_every_round_starts_each_condition_with_it(
+    n_variants: int, conditions: list[str], replicates: int
+) -> None:
+    reference = n_variants  # the reference's variant index
+    for seed in range(30):
+        for evaluator in range(6):
+            order = replicated_order(seed, evaluator, n_variants, conditions, replicates, True)
+            blocks = [
+                (key, [v for v, _, _ in group])
+                for key, group in itertools.groupby(order, key=lambda t: (t[1], t[2]))
+            ]
+            # each condition once per round, the reference first, then every vehicle once
+            assert sorted(key for key, _ in blocks) == sorted(
+                itertools.product(conditions, range(1, replicates + 1))
+            )
+            for _, vehicles in blocks:
+                assert vehicles[0] == reference and sorted(vehicles[1:]) == list(range(n_variants))
+            cells = [(v, c) for v, c, _ in order]
+            assert all(a != b for a, b in itertools.pairwise(cells)), (seed, evaluator, order)
+            if len(conditions) > 1:  # the compared vehicles keep their order without it
+                plain = replicated_order(seed, evaluator, n_variants, conditions, replicates)
+                assert [t for t in order if t[0] != reference] == plain
+    assert trial_order(3, 1, 2, CONDITIONS, True) == [
+        (v, c) for v, c, r in replicated_order(3, 1, 2, CONDITIONS, 1, True)
+    ]

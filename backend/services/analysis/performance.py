@@ -3,7 +3,10 @@ on the session's current scores, with the flags in plain words.
 
 The scores are loaded in one query as the long table the library takes (evaluator id, vehicle's
 blind label, condition, indicator, replicate, score), without those of drives that did not
-follow their condition unless ``include_nonconforming``. A *product* is one vehicle in one
+follow their condition unless ``include_nonconforming``. Only the compared vehicles' scores are
+analysed: a scored reference vehicle is left out (it is driven unblinded and anchors the scale,
+4 = as good as the reference, so it would tell nothing of whether the evaluators can tell the
+vehicles apart; the results show it beside them). A *product* is one vehicle in one
 condition (``Vehicle A | start_30``); with ``condition`` only that condition's scores are used
 and the products are the vehicles. Flagged evaluators' scores are kept: the flags are shown,
 and the results can be asked for without them (``exclude_flagged``).
@@ -133,9 +136,15 @@ def rating_session(db: Session, session_id: int) -> EvaluationSession:
     return session
 
 
-def _scores_of(session_id: int, include_nonconforming: bool, condition: str | None) -> Any:
-    """The SQL condition of the session's scores an analysis uses."""
-    where = [Evaluator.session_id == session_id, conforming(include_nonconforming)]
+def _scores_of(
+    session: EvaluationSession, include_nonconforming: bool, condition: str | None
+) -> Any:
+    """The SQL condition of the session's scores an analysis uses (the compared vehicles')."""
+    where = [
+        Evaluator.session_id == session.id,
+        Trial.session_variant_id.in_([v.id for v in session.variants]),
+        conforming(include_nonconforming),
+    ]
     if condition is not None:
         where.append(Trial.condition_id == condition)
     return where
@@ -160,7 +169,7 @@ def score_table(
         )
         .join(Trial, Score.trial_id == Trial.id)
         .join(Evaluator, Trial.evaluator_id == Evaluator.id)
-        .where(*_scores_of(session.id, include_nonconforming, condition))
+        .where(*_scores_of(session, include_nonconforming, condition))
     )
     rows = db.connection().execute(query).all()
     evaluator, variant, cond, indicator, replicate, score = (
@@ -186,7 +195,7 @@ def score_table(
 
 
 def fingerprint(
-    db: Session, session_id: int, include_nonconforming: bool, condition: str | None
+    db: Session, session: EvaluationSession, include_nonconforming: bool, condition: str | None
 ) -> tuple[Any, ...]:
     """What identifies the scores an analysis uses: their number, sum, largest id and latest
     change (a re-drive deletes a trial's scores, a revision updates its score's time)."""
@@ -195,7 +204,7 @@ def fingerprint(
         .add_columns(func.max(Score.updated_at))
         .join(Trial, Score.trial_id == Trial.id)
         .join(Evaluator, Trial.evaluator_id == Evaluator.id)
-        .where(*_scores_of(session_id, include_nonconforming, condition))
+        .where(*_scores_of(session, include_nonconforming, condition))
     )
     return tuple(db.connection().execute(query).one())
 
@@ -380,7 +389,7 @@ def panel_with_json(
     check_condition(session, condition)
     database = db.get_bind().engine.url.render_as_string(hide_password=True)
     key = (database, session_id, condition, include_nonconforming, rules)
-    stamp = fingerprint(db, session_id, include_nonconforming, condition)
+    stamp = fingerprint(db, session, include_nonconforming, condition)
     with _cache_lock:
         cached = _cache.get(key)
         if cached is not None and cached[0] == stamp:
