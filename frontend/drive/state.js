@@ -145,10 +145,13 @@ export function toDo(trial) {
 
 /**
  * The evaluator's reference trial of `trial`'s condition (null: the session has no reference,
- * or `trial` is it).
+ * or `trial` is it): the one that opened `trial`'s block, the last before it in the order
+ * (with replicates the reference opens the condition's block in every round).
  * @param {Trial} trial
  */
 export function referenceOf(trial) {
   if (trial.reference) return null;
-  return state.trials.find((t) => t.reference && t.condition.id === trial.condition.id) || null;
+  const index = state.trials.findIndex((t) => t.id === trial.id);
+  const same = state.trials.filter((t, i) => t.reference && t.condition.id === trial.condition.id && (index < 0 || i < index));
+  return same.length ? same[same.length - 1] : state.trials.find((t) => t.reference && t.condition.id === trial.condition.id) || null;
 }
