@@ -24,9 +24,13 @@ Measures, over ``--repeat`` runs (median and max reported):
   37 conditions × 8 evaluators × 3 replicates, 6048 scores): ``GET /api/sessions/{id}/panel``
   cold (the first request for the session in the studio process: nothing of it computed or
   cached before) and warm (median and max of ``--repeat`` requests after it), and its page
-  in Chromium from the navigation to ``#main[data-ready=panel]`` (the charts on screen drawn
-  and painted; performance mark ``panel-ready``), cold (fresh browser context) and warm.
-  Target < 200 ms warm, < 1 s cold, the page < 1 s.
+  in Chromium from the navigation to ``#main[data-ready=panel]`` (painted; performance mark
+  ``panel-ready``), cold (fresh browser context) and warm.
+  Target < 200 ms warm, < 1 s cold, the page < 1 s. The page's first view (header, flags,
+  the mixed-model table: mark ``panel-ready``) does not wait for plotly.js; its charts on
+  screen follow (mark ``panel-charts``). Then a second such session with one score missing
+  per indicator (every panel ANOVA a REML fit): cold, warm, with other flag rules and after
+  one more score went missing.
 - ``--mbps``/``--rtt-ms``: the same page loads with Chromium's network emulation (throughput,
   round-trip latency) instead of bare loopback, where transfer size costs next to nothing.
 
@@ -54,9 +58,11 @@ from typing import Any
 
 import httpx
 import pytest
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.db import Database
+from backend.models import Evaluator, Score, Trial
 from backend.settings import REPO_ROOT
 from tests.analysis import seed
 
@@ -67,6 +73,7 @@ ENDPOINTS = ["analysis", "analysis/agreement", "analysis/figures", "analysis/ind
 REPEAT_ENV = "RESULTS_BENCH_REPEAT"
 JSON_ENV = "RESULTS_BENCH_JSON"
 NETWORK_ENV = "RESULTS_BENCH_NETWORK"
+PANEL_ONLY_ENV = "RESULTS_BENCH_PANEL_ONLY"
 MARK = "performance.timeOrigin + performance.getEntriesByName('{}')[0].startTime"
 
 
@@ -163,22 +170,87 @@ def time_panel(live: Served, session_id: int, repeat: int) -> dict[str, Any]:
     return {"cold_ms": round(cold, 1), "warm_ms": _summary(samples), "scores": scores}
 
 
+def unbalance(live: Served, session_id: int, limit: int | None = None) -> int:
+    """Delete one score of every indicator (the first stored; of ``limit`` indicators only if
+    given): those indicators are then unbalanced and their panel ANOVA a REML fit
+    (statsmodels ``MixedLM``). Returns the scores deleted."""
+    with live.factory() as db:
+        rows = db.execute(
+            select(Score.id, Score.indicator)
+            .join(Trial, Score.trial_id == Trial.id)
+            .join(Evaluator, Trial.evaluator_id == Evaluator.id)
+            .where(Evaluator.session_id == session_id)
+            .order_by(Score.id)
+        ).all()
+        first: dict[str, int] = {}
+        for score_id, indicator in rows:
+            first.setdefault(indicator, score_id)
+        gone = list(first.values())[:limit]
+        db.execute(delete(Score).where(Score.id.in_(gone)))
+        db.commit()
+    return len(gone)
+
+
+def time_unbalanced_panel(live: Served, session_id: int, repeat: int) -> dict[str, Any]:
+    """The panel analysis of a session whose every indicator misses a score (REML fits):
+    cold, warm, with other flag rules (the fits kept, the rest recomputed) and after one more
+    score is deleted (one indicator refitted)."""
+    deleted = unbalance(live, session_id)
+    path = f"/api/sessions/{session_id}/panel"
+
+    def once(params: dict[str, str] | None = None) -> float:
+        start = time.perf_counter()
+        response = live.http.get(path, params=params, headers=ADMIN, timeout=300.0)
+        assert response.status_code == 200, response.text
+        return (time.perf_counter() - start) * 1e3
+
+    cold = once()
+    warm = [once() for _ in range(repeat)]
+    other_rules = once({"alpha": "0.1"})
+    unbalance(live, session_id, limit=1)
+    changed = once()
+    return {
+        "deleted_scores": deleted + 1,
+        "cold_ms": round(cold, 1),
+        "warm_ms": _summary(warm),
+        "other_rules_ms": round(other_rules, 1),
+        "one_more_score_missing_ms": round(changed, 1),
+    }
+
+
 def time_panel_page(browser: Any, live: Served, session_id: int, repeat: int) -> dict[str, Any]:
-    """The panel-performance page in Chromium (ms): cold (fresh context) and warm."""
+    """The panel-performance page in Chromium (ms), cold (fresh context) and warm: its first
+    view (mark ``panel-ready``), the charts on screen (mark ``panel-charts``), and the page's
+    own phases (``#main[data-timings]``, medians)."""
     url = f"{live.base_url}/admin#/sessions/{session_id}/panel"
-    ready: dict[str, list[float]] = {"cold": [], "warm": []}
+    kinds = ("cold", "warm")
+    ready: dict[str, list[float]] = {k: [] for k in kinds}
+    charts: dict[str, list[float]] = {k: [] for k in kinds}
+    phases: dict[str, list[dict[str, float]]] = {k: [] for k in kinds}
     for _ in range(repeat):
         context = browser.new_context(viewport={"width": 1400, "height": 1000})
         context.add_init_script(f"sessionStorage.setItem('studio.adminToken', '{TOKEN}')")
         page = context.new_page()
-        for kind in ready:
+        for kind in kinds:
             start_epoch_ms = time.time() * 1e3
             page.goto(url)
             page.wait_for_selector("#main[data-ready=panel]", timeout=30_000)
             ready[kind].append(page.evaluate(MARK.format("panel-ready")) - start_epoch_ms)
+            page.wait_for_selector("#panel-charts[data-shown]", state="attached", timeout=30_000)
+            charts[kind].append(page.evaluate(MARK.format("panel-charts")) - start_epoch_ms)
+            phases[kind].append(json.loads(page.get_attribute("#main", "data-timings") or "{}"))
             page.goto("about:blank")
         context.close()
-    return {f"{k}_ms": _summary(v) for k, v in ready.items()}
+    return {
+        **{f"{k}_ms": _summary(ready[k]) for k in kinds},
+        **{f"{k}_charts_ms": _summary(charts[k]) for k in kinds},
+        **{
+            f"{k}_phases_median_ms": {
+                key: statistics.median(p[key] for p in phases[k]) for key in phases[k][0]
+            }
+            for k in kinds
+        },
+    }
 
 
 def time_endpoints(live: Served, session_id: int, repeat: int) -> dict[str, Any]:
@@ -254,6 +326,13 @@ def time_page(
 
 
 def _print(report: dict[str, Any]) -> None:
+    print(f"\nload average before the run: {report['load_average']}")
+    if "statistics_ms" in report:
+        _print_results(report)
+    _print_panel(report)
+
+
+def _print_results(report: dict[str, Any]) -> None:
     print("\nResults benchmark: 2 variants x 37 conditions x 8 evaluators (2016 scores)")
     for endpoint, row in report["statistics_ms"].items():
         print(
@@ -266,6 +345,9 @@ def _print(report: dict[str, Any]) -> None:
             if key != "phases_median_ms":
                 print(f"    {key:<26} median {row['median']:7.1f} ms  max {row['max']:7.1f} ms")
         print(f"    in-page phases (median ms): {page['phases_median_ms']}")
+
+
+def _print_panel(report: dict[str, Any]) -> None:
     panel = report["panel"]
     print(
         f"\nPanel performance: 2 variants x 37 conditions x 8 evaluators x 3 replicates "
@@ -276,7 +358,18 @@ def _print(report: dict[str, Any]) -> None:
         f"{panel['api']['warm_ms']['median']:7.1f} ms  max {panel['api']['warm_ms']['max']:7.1f} ms"
     )
     for key, row in panel["page_ms"].items():
-        print(f"  panel page {key:<8} median {row['median']:7.1f} ms  max {row['max']:7.1f} ms")
+        if key.endswith("_phases_median_ms"):
+            print(f"  panel page {key[: -len('_phases_median_ms')]} phases (median ms): {row}")
+        else:
+            median, most = row["median"], row["max"]
+            print(f"  panel page {key:<15} median {median:7.1f} ms  max {most:7.1f} ms")
+    odd = panel["unbalanced"]
+    print(
+        f"  unbalanced ({odd['deleted_scores']} scores missing, REML fits): cold "
+        f"{odd['cold_ms']:.1f} ms  warm median {odd['warm_ms']['median']:.1f} ms  other "
+        f"rules {odd['other_rules_ms']:.1f} ms  one more score missing "
+        f"{odd['one_more_score_missing_ms']:.1f} ms"
+    )
     print("  targets: statistics < 200 ms (panel: warm < 200 ms, cold < 1000 ms), page < 1000 ms")
 
 
@@ -284,23 +377,29 @@ def test_results_benchmark(browser: Any, tmp_path: Path) -> None:
     """The benchmark as one pytest item (run by :func:`main`; not collected by the suite)."""
     repeat = int(os.environ.get(REPEAT_ENV, "10"))
     network = json.loads(os.environ.get(NETWORK_ENV, "null"))
+    panel_only = os.environ.get(PANEL_ONLY_ENV) == "1"
+    report: dict[str, Any] = {"load_average": [round(x, 2) for x in os.getloadavg()]}
     with studio_process(tmp_path) as live:
-        session_id = seed_complete_session(live)
         replicated_id = seed_replicated_session(live)
         panel_api = time_panel(live, replicated_id, repeat)
-        statistics_ms = time_endpoints(live, session_id, repeat)
         loads = max(1, repeat // 2)
-        pages = {"loopback": time_page(browser, live, session_id, loads)}
-        if network is not None:
-            mbps, rtt_ms = network
-            name = f"{mbps:g} Mbit/s, {rtt_ms:g} ms round trip"
-            pages[name] = time_page(browser, live, session_id, loads, (mbps, rtt_ms))
+        if not panel_only:
+            session_id = seed_complete_session(live)
+            statistics_ms = time_endpoints(live, session_id, repeat)
+            pages = {"loopback": time_page(browser, live, session_id, loads)}
+            if network is not None:
+                mbps, rtt_ms = network
+                name = f"{mbps:g} Mbit/s, {rtt_ms:g} ms round trip"
+                pages[name] = time_page(browser, live, session_id, loads, (mbps, rtt_ms))
+            report |= {
+                "session": {"variants": 2, "conditions": 37, "evaluators": 8, "scores": 2016},
+                "statistics_ms": statistics_ms,
+                "page_load_ms": pages,
+            }
         panel_page = time_panel_page(browser, live, replicated_id, loads)
-        report = {
-            "session": {"variants": 2, "conditions": 37, "evaluators": 8, "scores": 2016},
-            "statistics_ms": statistics_ms,
-            "page_load_ms": pages,
-            "panel": {"api": panel_api, "page_ms": panel_page},
+        unbalanced = time_unbalanced_panel(live, seed_replicated_session(live), repeat)
+        report |= {
+            "panel": {"api": panel_api, "page_ms": panel_page, "unbalanced": unbalanced},
             "targets": {"statistics_ms": 200, "page_load_ms": 1000},
         }
     if os.environ.get(JSON_ENV) == "1":
@@ -316,6 +415,9 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     parser.add_argument("--mbps", type=float, help="also load the page at this throughput")
     parser.add_argument("--rtt-ms", type=float, default=10.0, help="round trip with --mbps")
+    parser.add_argument(
+        "--panel-only", action="store_true", help="only the panel performance (API and page)"
+    )
     args = parser.parse_args()
     if args.mbps is not None and (args.mbps <= 0 or args.rtt_ms < 0):
         parser.error("--mbps must be > 0 and --rtt-ms >= 0")
@@ -323,6 +425,7 @@ def main() -> None:
     os.environ[JSON_ENV] = "1" if args.json else "0"
     network = None if args.mbps is None else [args.mbps, args.rtt_ms]
     os.environ[NETWORK_ENV] = json.dumps(network)
+    os.environ[PANEL_ONLY_ENV] = "1" if args.panel_only else "0"
     item = f"{Path(__file__).resolve()}::test_results_benchmark"
     sys.exit(pytest.main(["-q", "-s", "-p", "tests.conftest", "-p", "no:cacheprovider", item]))
 
