@@ -3,7 +3,8 @@
 - plotly.js (never a CDN): the npm "basic" bundle (bar + scatter, 1.2 MB, installed by
   ``make`` from package.json) when present, else the full bundle inside the plotly Python
   package. Served at :data:`PLOTLY_URL`; the pages that load it get the URL with
-  ``?v=<content hash>`` (:func:`plotly_page`), and only that versioned URL is cached as
+  ``?v=<content hash>`` (:func:`plotly_page`: a script's ``src`` or a preload's ``href``), and
+  only that versioned URL is cached as
   ``immutable`` for a year. Any other URL of it is revalidated (ETag, 304). The gzip encoding is
   compressed once per file, not per request.
 - :class:`CompressedPaths`: starlette's GZip for the JSON API, the pages and the static files,
@@ -150,12 +151,15 @@ async def plotly_js(request: Request, v: str | None = None) -> Response:
 def plotly_page(page: Path) -> Response | None:
     """An HTML page of ``frontend/`` that loads plotly.js, with the versioned URL put in and
     revalidated on every visit (so a new plotly.js reaches the browser with the next page
-    view); None for a page that does not load plotly.js."""
+    view); None for a page that does not load plotly.js. The page may load it with a script
+    (``src=``) or preload it for a script its code adds later (``href=``, the dashboard)."""
     text = page.read_text(encoding="utf-8")
-    marker = f'src="{PLOTLY_URL}"'
-    if marker not in text:
+    markers = [f'{attribute}="{PLOTLY_URL}"' for attribute in ("src", "href")]
+    if not any(marker in text for marker in markers):
         return None
-    text = text.replace(marker, f'src="{versioned_plotly_url()}"')
+    versioned = versioned_plotly_url()
+    for marker in markers:
+        text = text.replace(marker, marker.replace(PLOTLY_URL, versioned))
     return HTMLResponse(text, headers={"Cache-Control": REVALIDATE})
 
 

@@ -187,6 +187,8 @@ class PanelOut(BaseModel):
     × evaluators × replicates)."""
 
     session_id: int
+    session_name: str = Field(description="the session's name (for the page's title)")
+    conditions: list[str] = Field(description="the session's conditions, in session order")
     condition: str | None = Field(description="the one condition analysed (products: vehicles)")
     replicates: int
     include_nonconforming: bool

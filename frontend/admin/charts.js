@@ -1,7 +1,8 @@
 // @ts-check
 // Plotly figures of the results: the paper's grouped bars, objective-vs-subjective scatter,
 // and the recorded-drive traces of a replay. Plotly is the global of /api/assets/plotly.min.js,
-// loaded `async` by the page so the data is fetched while plotly.js is parsed.
+// downloaded with the page and run on the first plotly() (a page that draws charts at once
+// calls it first thing, so plotly.js is parsed while its data is fetched).
 
 /** @typedef {NonNullable<Window["Plotly"]>} Plotly */
 
@@ -58,17 +59,36 @@ const CONFIG = { displaylogo: false, responsive: true };
 const REFERENCE_LABEL = "Reference";
 const REFERENCE_COLOR = "#868e96";
 
-/** @type {Promise<Plotly>} */
-const plotlyLoaded = new Promise((resolve, reject) => {
-  if (window.Plotly) return resolve(window.Plotly);
-  const script = document.getElementById("plotly-js");
-  if (!script) return reject(new Error("the page has no plotly.js script"));
-  script.addEventListener("load", () => resolve(/** @type {Plotly} */ (window.Plotly)));
-  script.addEventListener("error", () => reject(new Error("plotly.js did not load (/api/assets/plotly.min.js)")));
-});
+/** @type {Promise<Plotly> | null} */
+let plotlyLoaded = null;
 
-/** plotly.js, once loaded. */
+/**
+ * plotly.js, loaded once per page: the page's own `#plotly-js` script (the report), or, where
+ * the page only preloads it (`<link rel=preload id=plotly-js>`, the dashboard), a script of
+ * the preloaded, versioned URL added on the first call, so that plotly.js runs when a chart
+ * is first drawn and never holds back the page before.
+ * @returns {Promise<Plotly>}
+ */
+function loadPlotly() {
+  return new Promise((resolve, reject) => {
+    if (window.Plotly) return resolve(window.Plotly);
+    const declared = document.getElementById("plotly-js");
+    if (!declared) return reject(new Error("the page has no plotly.js script"));
+    let script = declared;
+    if (declared instanceof HTMLLinkElement) {
+      script = document.createElement("script");
+      /** @type {HTMLScriptElement} */ (script).src = declared.href;
+      /** @type {HTMLScriptElement} */ (script).async = true;
+    }
+    script.addEventListener("load", () => resolve(/** @type {Plotly} */ (window.Plotly)));
+    script.addEventListener("error", () => reject(new Error("plotly.js did not load (/api/assets/plotly.min.js)")));
+    if (script !== declared) document.head.append(script);
+  });
+}
+
+/** plotly.js, once loaded (started on the first call). */
 export function plotly() {
+  if (!plotlyLoaded) plotlyLoaded = loadPlotly();
   return plotlyLoaded;
 }
 

@@ -59,6 +59,8 @@ import { drawInBackground, painted, splitOnScreen } from "./results.js";
  * GET /api/sessions/{id}/panel, as far as the page uses it.
  * @typedef {object} Panel
  * @property {number} session_id
+ * @property {string} session_name
+ * @property {string[]} conditions the session's conditions
  * @property {string | null} condition
  * @property {number} replicates
  * @property {number} n_scores
@@ -174,9 +176,10 @@ async function pMsePlot(el, panel) {
  * @param {string} id
  * @param {T[]} items
  * @param {(el: HTMLElement, item: T) => Promise<unknown>} drawOne
+ * @param {number} height the chart's height, reserved before it is drawn
  */
-function perIndicator(id, items, drawOne) {
-  const chart = h("div", { class: "plot", id });
+function perIndicator(id, items, drawOne, height) {
+  const chart = h("div", { class: "plot", id, style: `min-height:${height}px` });
   const picker = h("select", { id: `${id}-indicator` }, items.map((t) => h("option", { value: t.indicator }, t.indicator)));
   const draw = () => {
     const item = items.find((t) => t.indicator === picker.value) || items[0];
@@ -370,19 +373,25 @@ function flagsSection(id, panel) {
 }
 
 /**
- * The panel-performance page of session `id`. `#main[data-ready=panel]` (performance mark
- * `panel-ready`) once the charts on screen are drawn and painted; `[data-drawn=all]` on
- * `#panel-charts` once every chart is.
+ * The panel-performance page of session `id`. The first view does not wait for plotly.js: the
+ * header, the flags and the panel's mixed-model table come first and are shown as soon as the
+ * data is here (`#main[data-ready=panel]`, performance mark `panel-ready`, once painted); the
+ * charts below them are drawn once plotly.js is loaded (loaded once per page, cached under
+ * its versioned URL), those on screen first (`#panel-charts[data-shown]`, mark
+ * `panel-charts`), the others one per task (`[data-drawn=all]` on `#panel-charts`).
+ * `#main[data-timings]` has the phases of the load.
  * @param {HTMLElement} main
  * @param {number} id
  * @param {string} [query] "condition=start_30"
  */
 export async function panelPage(main, id, query = "") {
+  const started = performance.now();
   const condition = new URLSearchParams(query).get("condition");
   const path = `/api/sessions/${id}/panel${condition ? `?condition=${encodeURIComponent(condition)}` : ""}`;
-  /** @type {[Panel, { name: string, conditions: string[] }]} */
-  const [panel, session] = await Promise.all([api(path), api(`/api/sessions/${id}`)]);
-  const picker = h("select", { id: "panel-condition" }, h("option", { value: "" }, "every condition (products: vehicle × condition)"), session.conditions.map((c) => h("option", { value: c }, c)));
+  /** @type {Panel} */
+  const panel = await api(path); // with the session's name and conditions: one request
+  const fetched = performance.now();
+  const picker = h("select", { id: "panel-condition" }, h("option", { value: "" }, "every condition (products: vehicle × condition)"), panel.conditions.map((c) => h("option", { value: c }, c)));
   picker.value = condition || "";
   picker.addEventListener("change", () => {
     location.hash = `#/sessions/${id}/panel${picker.value ? `?condition=${picker.value}` : ""}`;
@@ -391,7 +400,7 @@ export async function panelPage(main, id, query = "") {
   const header = h(
     "section",
     { class: "card" },
-    h("h1", {}, `Panel performance — ${session.name}`),
+    h("h1", {}, `Panel performance — ${panel.session_name}`),
     h("p", {}, h("a", { href: `#/sessions/${id}` }, "← session"), " · ", h("a", { href: `#/sessions/${id}/results` }, "results"), ` · ${panel.evaluators.length} evaluators · ${panel.replicates} replicate${panel.replicates === 1 ? "" : "s"} · ${panel.n_scores} scores`),
     h("p", {}, h("label", {}, "Products from ", picker), " ", h("button", { type: "button", onclick: () => download(`${path}${path.includes("?") ? "&" : "?"}format=csv`, `session-${id}-panel.csv`).catch((e) => message.replaceChildren(errorBox(e))) }, "CSV: per evaluator × indicator"), message),
     panel.notes.map((n) => h("p", { class: "muted note" }, n)),
@@ -403,8 +412,9 @@ export async function panelPage(main, id, query = "") {
   }
   /** @type {Slot[]} */
   const slots = [];
-  const slot = (/** @type {string} */ elId, /** @type {(el: HTMLElement) => Promise<unknown>} */ draw) => {
-    const el = h("div", { class: "plot", id: elId });
+  const slot = (/** @type {string} */ elId, /** @type {(el: HTMLElement) => Promise<unknown>} */ draw, height = 340) => {
+    // the chart's height reserved before plotly.js draws it: nothing moves when it does
+    const el = h("div", { class: "plot", id: elId, style: `min-height:${height}px` });
     slots.push({ el, draw: () => draw(el) });
     return el;
   };
@@ -422,10 +432,10 @@ export async function panelPage(main, id, query = "") {
     { class: "card", id: "repeatability-section" },
     h("h2", {}, "Repeatability: does each evaluator give the same scores again?"),
     slot("mse-plot", (el) => evaluatorBars(el, panel, { title: "MSE plot (variance between replicates)", value: (s) => s.mse, yTitle: "MSE" })),
-    slot("p-mse-plot", (el) => pMsePlot(el, panel)),
+    slot("p-mse-plot", (el) => pMsePlot(el, panel), 380),
   );
-  const profile = perIndicator("profile-plot", panel.profiles, profilePlot);
-  const tucker = perIndicator("tucker-plot", panel.tucker1, tuckerPlot);
+  const profile = perIndicator("profile-plot", panel.profiles, profilePlot, 380);
+  const tucker = perIndicator("tucker-plot", panel.tucker1, tuckerPlot, 420);
   slots.push({ el: profile.chart, draw: profile.draw }, { el: tucker.chart, draw: tucker.draw });
   const manhattanEl = h("div", { class: "plot", id: "manhattan-plot" });
   const blockPicker = h("select", { id: "manhattan-block" }, panel.manhattan.map((b, i) => h("option", { value: String(i) }, b.indicators.join(", "))));
@@ -449,20 +459,39 @@ export async function panelPage(main, id, query = "") {
     manhattanEl,
   );
   const charts = h("div", { id: "panel-charts" }, discrimination, repeatability, agreement);
+  // the tables first: the flags and the panel as a whole, then the charts
   main.replaceChildren(
     header,
     flagsSection(id, panel),
-    charts,
     h("section", { class: "card", id: "anova-section" }, h("h2", {}, "The panel as a whole: mixed-model ANOVA per indicator"), h("p", { class: "muted" }, "Vehicle (product) fixed, evaluator and vehicle × evaluator random, replicates as error. The vehicle F test asks whether the panel tells the products apart; the interaction is the panel's disagreement."), h("div", { class: "scroll" }, anovaTable(panel))),
+    charts,
     h("section", { class: "card" }, h("details", {}, h("summary", {}, "Per evaluator and indicator: discrimination, repeatability, scale use, agreement"), h("div", { class: "scroll" }, statsTable(panel)))),
   );
+  const built = performance.now();
+  await painted();
+  const shown = performance.now();
+  performance.mark("panel-ready");
+  main.dataset.ready = "panel";
+  /** @param {Record<string, number>} more */
+  const timings = (more) => {
+    main.dataset.timings = JSON.stringify({
+      navigation_to_script_ms: Math.round(started),
+      fetch_ms: Math.round(fetched - started),
+      build_ms: Math.round(built - fetched),
+      paint_ms: Math.round(shown - built),
+      ...more,
+    });
+  };
+  timings({});
   try {
     await plotly();
+    const plotlyReady = performance.now();
     const [first, rest] = splitOnScreen(slots);
     for (const s of first) await s.draw();
     await painted();
-    performance.mark("panel-ready");
-    main.dataset.ready = "panel";
+    performance.mark("panel-charts");
+    timings({ plotly_wait_ms: Math.round(plotlyReady - shown), charts_draw_and_paint_ms: Math.round(performance.now() - plotlyReady), charts_on_screen: first.length });
+    charts.dataset.shown = "true";
     let cancelled = false;
     drawInBackground(rest, () => cancelled)
       .then((all) => {
@@ -474,7 +503,7 @@ export async function panelPage(main, id, query = "") {
     };
   } catch (error) {
     charts.prepend(errorBox(error));
-    main.dataset.ready = "panel";
+    charts.dataset.shown = "error";
     return null;
   }
 }

@@ -668,6 +668,9 @@ function detailSections(id, analysis, objective, choice) {
  */
 export async function resultsPage(main, id, query = "") {
   const started = performance.now();
+  // plotly.js runs while the data is fetched: the first view has charts (a failure is shown
+  // where the charts are awaited below)
+  plotly().catch(() => {});
   const choice = parseChoice(query);
   /** @type {Analysis} */
   const analysis = await api(`/api/sessions/${id}/analysis${choiceQuery(choice)}`);

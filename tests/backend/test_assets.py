@@ -40,9 +40,13 @@ def studio(tmp_path: Path) -> Iterator[TestClient]:
 
 
 def _plotly_src(html: str) -> str:
-    match = re.search(r'<script src="([^"]*plotly[^"]*)"', html)
+    """The URL of the page's plotly.js: its script's, or the one it preloads for the script
+    its code adds when it first draws a chart (the dashboard)."""
+    script = r'<script src="([^"]*plotly[^"]*)"'
+    preload = r'<link rel="preload" href="([^"]*plotly[^"]*)" as="script"'
+    match = re.search(f"{script}|{preload}", html)
     assert match, "the page has no plotly.js script"
-    return match.group(1)
+    return match.group(1) or match.group(2)
 
 
 @pytest.mark.parametrize("page", ["/admin", "/static/admin.html", "/static/admin-report.html"])

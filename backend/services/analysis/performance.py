@@ -419,6 +419,8 @@ def _compute(
         notes.append(ONE_REPLICATE_NOTE)
     base: dict[str, Any] = {
         "session_id": session.id,
+        "session_name": session.name,
+        "conditions": session.condition_ids,
         "condition": condition,
         "replicates": session.replicates,
         "include_nonconforming": include_nonconforming,
