@@ -34,8 +34,11 @@ the PanelCheck software", Food Quality and Preference 21; Næs, Brockhoff & Tomi
 
 from __future__ import annotations
 
+import hashlib
 import math
+import threading
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -777,18 +780,22 @@ def reml_anova(
     else:
         notes.append("no cell has two scores: the interaction is not separable from the error")
     model = MixedLM(y, exog, groups=e, exog_re=np.ones((n, 1)), **kwargs)
-    start = _moment_start(p, e, y, n_p, n_e, interaction)
-    result, converged = _fit_reml(model, start, "bfgs")
-    scale = float(result.scale)
-    components = [float(np.asarray(result.cov_re)[0, 0])]
-    if interaction:
-        components.append(float(np.asarray(result.vcomp)[0]))
-    if not converged or min(components) < 1e-3 * scale:
-        # Gradient methods stall near a zero variance (statsmodels' square-root
-        # parametrisation is flat there); polish with Nelder–Mead and keep the better fit.
-        polished, ok = _fit_reml(model, result.params_object, "nm")
-        if polished.llf > result.llf:
-            result, converged = polished, ok
+    start, at_zero = _moment_start(p, e, y, n_p, n_e, interaction)
+    fit = None
+    for component in at_zero:
+        # the moments put this variance at zero: fit without it, which is the REML fit when
+        # the likelihood falls as the variance leaves zero (gradient methods stall there);
+        # else the full fit starts from there, near its optimum
+        tried = _boundary_fit(model, y, exog, e, kwargs, start, component)
+        if isinstance(tried, _RemlFit):
+            fit = tried
+            notes.append(f"the {component} variance is estimated as 0 (a boundary fit)")
+            break
+        if tried is not None:
+            start = tried
+    if fit is None:
+        fit = _interior_fit(model, start, interaction)
+    result, converged = fit.result, fit.converged
     if not converged:
         notes.append("REML did not fully converge")
     beta = np.asarray(result.fe_params, dtype=np.float64)
@@ -798,8 +805,8 @@ def reml_anova(
     middle = contrast @ cov @ contrast.T
     f = float(diff @ np.linalg.solve(middle, diff)) / (n_p - 1)
     df_den = float(cells.size - n_p - n_e + 1)
-    evaluator_var = float(np.asarray(result.cov_re)[0, 0])
-    pe_var = float(np.asarray(result.vcomp)[0]) if interaction else math.nan
+    evaluator_var = fit.evaluator_var
+    pe_var = fit.pe_var if interaction else math.nan
     rows_ = [
         AnovaRow(
             "product", float(n_p - 1), None, None, f, _fdist_sf(f, n_p - 1, df_den),
@@ -826,6 +833,113 @@ def reml_anova(
     )
 
 
+@dataclass(frozen=True)
+class _RemlFit:
+    """A REML fit of :func:`reml_anova`'s model (or of it without one variance at zero)."""
+
+    result: Any
+    converged: bool
+    evaluator_var: float
+    pe_var: float
+
+
+def _interior_fit(model: Any, start: Any, interaction: bool) -> _RemlFit:
+    """The full model by BFGS from ``start``; where a variance ends near zero (or BFGS did not
+    converge), polished with Nelder–Mead, the better fit kept."""
+    result, converged = _fit_reml(model, start, "bfgs")
+    scale = float(result.scale)
+    components = [float(np.asarray(result.cov_re)[0, 0])]
+    if interaction:
+        components.append(float(np.asarray(result.vcomp)[0]))
+    if not converged or min(components) < 1e-3 * scale:
+        # Gradient methods stall near a zero variance (statsmodels' square-root
+        # parametrisation is flat there); polish with Nelder–Mead and keep the better fit.
+        polished, ok = _fit_reml(model, result.params_object, "nm")
+        if polished.llf > result.llf:
+            result, converged = polished, ok
+    return _RemlFit(
+        result,
+        converged,
+        float(np.asarray(result.cov_re)[0, 0]),
+        float(np.asarray(result.vcomp)[0]) if interaction else math.nan,
+    )
+
+
+BOUNDARY_STEPS = (1e-6, 1e-3)
+"""Variances (relative to the error's) at which :func:`_boundary_fit` checks that the REML
+likelihood is below its value at zero."""
+
+
+def _boundary_fit(
+    model: Any,
+    y: np.ndarray,
+    exog: np.ndarray,
+    groups: np.ndarray,
+    kwargs: dict[str, Any],
+    start: Any,
+    component: str,
+) -> Any:
+    """The REML fit with the variance ``component`` ("evaluator" or "product:evaluator") at
+    zero: the model without that random effect, fitted by statsmodels. It is the fit of the
+    full ``model`` (a :class:`_RemlFit`) when the full model's REML likelihood, at that
+    optimum with the variance moved off zero (:data:`BOUNDARY_STEPS`), is lower (the
+    boundary's optimality condition). Where it is higher, the variance is small but not zero:
+    the reduced optimum with the variance at its start value, a start for the full fit near
+    its optimum. None when the
+    reduced fit did not converge or the other variance is at zero too (a model statsmodels
+    cannot fit without random effects)."""
+    from statsmodels.regression.mixed_linear_model import MixedLM, MixedLMParams
+
+    if component == "evaluator":
+        if "exog_vc" not in kwargs:
+            return None
+        reduced = MixedLM(y, exog, groups=groups, exog_vc=kwargs["exog_vc"])
+        reduced_start = MixedLMParams.from_components(
+            fe_params=start.fe_params, cov_re=np.zeros((0, 0)), vcomp=start.vcomp
+        )
+    else:
+        reduced = MixedLM(y, exog, groups=groups, exog_re=np.ones((y.size, 1)))
+        reduced_start = MixedLMParams.from_components(
+            fe_params=start.fe_params, cov_re=start.cov_re, vcomp=np.zeros(0)
+        )
+    result, converged = _fit_reml(reduced, reduced_start, "bfgs")
+    optimum = result.params_object
+    kept = optimum.vcomp if component == "evaluator" else np.diag(optimum.cov_re)
+    if not converged or float(np.min(kept)) < 1e-3:
+        return None
+    at_zero = float(result.llf)
+    for step in BOUNDARY_STEPS:
+        moved = MixedLMParams.from_components(
+            fe_params=optimum.fe_params,
+            cov_re=np.array([[step]]) if component == "evaluator" else optimum.cov_re,
+            vcomp=optimum.vcomp if component == "evaluator" else np.array([step]),
+        )
+        if _reml_loglike(model, moved) > at_zero + 1e-9 * abs(at_zero):
+            # the full fit from the reduced optimum, the variance back at its moment start
+            # (statsmodels' square-root parametrisation is flat near zero)
+            return MixedLMParams.from_components(
+                fe_params=optimum.fe_params,
+                cov_re=start.cov_re if component == "evaluator" else optimum.cov_re,
+                vcomp=optimum.vcomp if component == "evaluator" else start.vcomp,
+            )
+    if component == "evaluator":
+        return _RemlFit(result, True, 0.0, float(np.asarray(result.vcomp)[0]))
+    return _RemlFit(result, True, float(np.asarray(result.cov_re)[0, 0]), 0.0)
+
+
+def _reml_loglike(model: Any, params: Any) -> float:
+    """The REML log-likelihood of an unfitted ``model`` at ``params`` (variances relative to
+    the error's, which statsmodels profiles out, as are the fixed effects). ``MixedLM.loglike``
+    reads the settings its ``fit`` makes; they are set here as ``fit(reml=True)`` without
+    penalties sets them."""
+    model.reml = True
+    model.cov_pen = None
+    model.fe_pen = None
+    model._cov_sing = 0
+    model._freepat = None
+    return float(model.loglike(params, profile_fe=True))
+
+
 def _fit_reml(model: Any, start: Any, method: str) -> tuple[Any, bool]:
     from statsmodels.tools.sm_exceptions import ConvergenceWarning
 
@@ -841,9 +955,11 @@ def _fit_reml(model: Any, start: Any, method: str) -> tuple[Any, bool]:
 
 def _moment_start(
     p: np.ndarray, e: np.ndarray, y: np.ndarray, n_p: int, n_e: int, interaction: bool
-) -> Any:
+) -> tuple[Any, list[str]]:
     """Starting values for REML from moment estimates on the cell means (relative to the
-    error variance, as statsmodels profiles it out), kept away from zero."""
+    error variance, as statsmodels profiles it out), kept away from zero; and the variances
+    whose moment estimate is at or below that floor ("evaluator", "product:evaluator"), for
+    which a fit with the variance at zero is tried first."""
     from statsmodels.regression.mixed_linear_model import MixedLMParams
 
     cell = p * n_e + e
@@ -862,20 +978,61 @@ def _moment_start(
         evaluator_effect = np.nanmean(centred, axis=0)
         residual = centred - evaluator_effect[None, :]
         evaluator_var = float(np.nanvar(evaluator_effect))
-        interaction_var = float(np.nanvar(residual)) - error / float(np.mean(counts[scored]))
+        per_cell = error / float(np.mean(counts[scored]))
+        interaction_var = float(np.nanvar(residual)) - per_cell
+        # an evaluator's effect is a mean over their products: less their cells' own spread
+        products_per_evaluator = float(np.mean(scored.reshape(n_p, n_e).sum(axis=0)))
+        evaluator_moment = evaluator_var - (max(interaction_var, 0.0) + per_cell) / max(
+            products_per_evaluator, 1.0
+        )
     product_means = np.where(np.isnan(product_means), float(np.mean(y)), product_means)
     floor = 0.05 * error
-    return MixedLMParams.from_components(
+    at_zero = [
+        name
+        for name, moment, present in (
+            ("evaluator", evaluator_moment, True),
+            ("product:evaluator", interaction_var, interaction),
+        )
+        if present and not moment > floor
+    ]
+    start = MixedLMParams.from_components(
         fe_params=product_means,
         cov_re=np.array([[max(evaluator_var, floor) / error]]),
         vcomp=np.array([max(interaction_var, floor) / error]) if interaction else np.zeros(0),
     )
+    return start, at_zero
+
+
+REML_CACHE_SIZE = 512
+"""REML fits kept (:func:`_reml_from_cube`): one per indicator's data."""
+_reml_cache: OrderedDict[bytes, PanelAnova] = OrderedDict()
+_reml_lock = threading.Lock()
 
 
 def _reml_from_cube(ind: _Indicator) -> PanelAnova:
+    """:func:`reml_anova` of one indicator's cube, remembered by the cube's content (its
+    scores, where they are missing, and the indicator's name): a ``MixedLM`` fit takes up to
+    seconds, and the same data give the same fit, so asking again for data already fitted
+    (other flag rules, the results without the flagged evaluators, a session where only some
+    indicators' scores changed) costs nothing. The fits are read-only."""
+    digest = hashlib.blake2b(digest_size=20)
+    digest.update(ind.name.encode())
+    digest.update(np.asarray(ind.y.shape, dtype=np.int64).tobytes())
+    digest.update(np.ascontiguousarray(ind.y, dtype=np.float64).tobytes())
+    key = digest.digest()
+    with _reml_lock:
+        cached = _reml_cache.get(key)
+        if cached is not None:
+            _reml_cache.move_to_end(key)
+            return cached
     pp, ee, _ = np.nonzero(~np.isnan(ind.y))
     values = ind.y[~np.isnan(ind.y)]
-    return reml_anova(pp, ee, values, indicator=ind.name)
+    fitted = reml_anova(pp, ee, values, indicator=ind.name)
+    with _reml_lock:
+        _reml_cache[key] = fitted
+        while len(_reml_cache) > REML_CACHE_SIZE:
+            _reml_cache.popitem(last=False)
+    return fitted
 
 
 def _panel_anova(ind: _Indicator, method: AnovaMethod, model: EmsModel) -> list[PanelAnova]:
@@ -901,10 +1058,13 @@ def panel_anova(
     (every evaluator scored every product equally often), else :func:`reml_anova`;
     ``"ems"`` — EMS only (``ValueError`` for unbalanced data); ``"reml"`` — REML only;
     ``"both"`` — EMS (where balanced) and REML. EMS is the default because REML
-    (statsmodels ``MixedLM``) takes about a second or more per indicator of the drive matrix
-    while the EMS ANOVA takes well under a millisecond; both give the same product F test on
-    balanced data with positive variance estimates. Output: one :class:`PanelAnova` per
-    indicator and method, ordered by indicator.
+    (statsmodels ``MixedLM``) takes a tenth of a second to seconds per indicator of the drive
+    matrix while the EMS ANOVA takes well under a millisecond; both give the same product F
+    test on balanced data with positive variance estimates. A variance whose moment estimate
+    is zero is fitted on its boundary first (the model without it, checked against the full
+    model's likelihood), where the full model's gradient search would stall; a REML fit is
+    kept for data it was computed from (:func:`_reml_from_cube`). Output: one
+    :class:`PanelAnova` per indicator and method, ordered by indicator.
     """
     data = _prepare(table)
     return [a for ind in data.indicators for a in _panel_anova(ind, method, model)]
@@ -1079,6 +1239,23 @@ def panel_performance(
         flags=performance_flags(stats, rules),
         rules=rules,
     )
+
+
+def panel_flags(table: Any, rules: FlagRules = FlagRules()) -> list[Flag]:
+    """The flags of :func:`panel_performance` (the same statistics and rules) without the rest
+    of the analysis: no mixed models, no profiles or Manhattan data. ``ValueError`` where
+    :func:`panel_performance` raises one (e.g. an indicator with fewer than two products or
+    evaluators: no panel ANOVA)."""
+    data = _prepare(table)
+    stats: list[EvaluatorIndicatorStats] = []
+    for ind in data.indicators:
+        scored = ~np.isnan(ind.y)
+        n_products = int(np.any(scored, axis=(1, 2)).sum())
+        n_evaluators = int(np.any(scored, axis=(0, 2)).sum())
+        if n_products < 2 or n_evaluators < 2:
+            raise ValueError("need at least two products and two evaluators")
+        stats.extend(_indicator_stats(ind, _tucker1(ind)))
+    return performance_flags(stats, rules)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ from backend.panel.performance import (
     evaluator_statistics,
     manhattan,
     panel_anova,
+    panel_flags,
     panel_performance,
     performance_flags,
     profiles,
@@ -312,6 +313,58 @@ def test_reml_matches_formula_built_mixedlm_on_unbalanced_data():
     assert not ours.balanced
 
 
+def test_a_zero_evaluator_variance_is_fitted_on_the_boundary():
+    rng = np.random.default_rng(11)
+    cube = (  # products x evaluators x replicates
+        rng.normal(0, 1.0, (8, 1, 1))
+        + rng.normal(0, 0.6, (8, 6, 1))
+        + rng.normal(0, 0.5, (8, 6, 3))
+    )
+    cube -= cube.mean(axis=(0, 2), keepdims=True)  # every evaluator's mean the same: none
+    cube[0, 0, :2] = np.nan
+    cube[5, 3, 1] = np.nan
+    keep = ~np.isnan(cube)
+    p, e = np.indices(cube.shape)[:2]
+    ours = reml_anova(p[keep], e[keep], cube[keep])
+    assert ours.converged and ours.variance_components["evaluator"] == 0.0
+    assert "the evaluator variance is estimated as 0 (a boundary fit)" in ours.notes
+    # statsmodels' own fit of the full model (Nelder-Mead, which reaches the boundary)
+    df = pd.DataFrame({"p": p[keep], "e": e[keep], "y": cube[keep]})
+    model = smf.mixedlm(
+        "y ~ 0 + C(p)", df, groups="e", re_formula="1", vc_formula={"pe": "0 + C(p)"}
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = model.fit(reml=True, method=["nm"], maxiter=5000)
+    assert float(fit.cov_re.iloc[0, 0]) < 1e-3 * fit.scale  # the boundary
+    assert ours.variance_components["product:evaluator"] == pytest.approx(
+        float(fit.vcomp[0]), rel=1e-3
+    )
+    assert ours.variance_components["error"] == pytest.approx(float(fit.scale), rel=1e-3)
+    beta = fit.fe_params.to_numpy()
+    cov = fit.cov_params().to_numpy()[:8, :8]
+    contrast = np.hstack([-np.ones((7, 1)), np.eye(7)])
+    d = contrast @ beta
+    f = d @ np.linalg.solve(contrast @ cov @ contrast.T, d) / 7
+    assert ours.product.f == pytest.approx(f, rel=1e-3)
+
+
+def test_a_reml_fit_is_kept_for_the_same_data_and_redone_for_other_data():
+    cube = balanced_cube(7, products=4, evaluators=5)
+    cube[1, 2, 0] = np.nan
+    rows = cube_table(cube, "pitch")
+    (first,) = panel_anova(rows)
+    (again,) = panel_anova({k: list(v) for k, v in rows.items()})
+    assert first.method == "reml" and again is first  # the same data: the kept fit
+    rows["score"][0] = 7.0 if rows["score"][0] != 7.0 else 1.0
+    (changed,) = panel_anova(rows)
+    assert changed is not first and changed.product.f != first.product.f
+    renamed = cube_table(cube, "jerk")
+    (other,) = panel_anova(renamed)
+    assert other is not first and other.indicator == "jerk"
+    assert other.product.f == pytest.approx(first.product.f, rel=1e-12)
+
+
 def test_auto_method_uses_reml_for_unbalanced_indicators():
     cube = balanced_cube(5)
     rows = cube_table(cube, "jerk")
@@ -468,6 +521,17 @@ def test_flags_catch_exactly_the_random_and_the_noisy_evaluator(seed):
         assert flag.share > 0.5 and f"{flag.failed} of 3" in flag.rule
     e6 = next(f for f in result.flags if f.kind == "repeatability" and f.evaluator == "E6")
     assert all(v > 2.0 for v in e6.indicators.values())
+
+
+def test_panel_flags_are_the_flags_of_the_whole_analysis():
+    panel = simulated_panel(3)
+    panel = panel.drop(index=[5, 40, 41])  # unbalanced: the whole analysis fits REML models
+    for rules in (FlagRules(), FlagRules(alpha=0.2, min_agreement=0.8)):
+        assert panel_flags(panel, rules) == panel_performance(panel, rules).flags
+    one = panel[panel["evaluator"] == "E0"]
+    for run in (panel_flags, panel_performance):
+        with pytest.raises(ValueError, match="two products and two evaluators"):
+            run(one)
 
 
 def test_flag_rules_are_adjustable():

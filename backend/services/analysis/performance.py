@@ -254,7 +254,14 @@ def excluding_flagged(
     table = score_table(db, session, include_nonconforming)
     flagged: set[int] = set()
     if table.n_scores:
-        flagged = set(flagged_ids(analyse(table, pp.FlagRules()).flags))
+        try:  # the flags alone: no mixed models to fit
+            flags = pp.panel_flags(table.columns, pp.FlagRules())
+        except ValueError as exc:
+            raise HTTPException(
+                status.HTTP_409_CONFLICT,
+                f"the panel performance cannot be computed from these scores yet: {exc}",
+            ) from None
+        flagged = set(flagged_ids(flags))
     everyone = [e.id for e in session.evaluators]
     chosen = list(evaluator_ids) if evaluator_ids is not None else everyone
     kept = [e for e in chosen if e not in flagged]
