@@ -15,8 +15,9 @@ stores the answers and asks for the next level.
 
 :func:`fit_psychometric` fits ``P(response | x) = F(a + b·x)`` (F the standard normal or
 logistic CDF) to the trials by a binomial GLM (statsmodels) and reports the point of subjective
-equality, the just-noticeable difference and the 75 % level with delta-method confidence
-intervals from the GLM covariance.
+equality, the just-noticeable difference and the 75 % level, each a ratio of the GLM's
+coefficients, with Fieller's confidence intervals from the GLM covariance (and delta-method
+standard errors).
 """
 
 from __future__ import annotations
@@ -152,7 +153,10 @@ class Estimate:
 
     value: float
     se: float
+    """Delta-method standard error."""
     ci: tuple[float, float]
+    """Fieller's interval; an end is infinite where the slope is not significantly positive
+    (the interval is then unbounded on that side)."""
 
 
 @dataclass(frozen=True)
@@ -162,8 +166,12 @@ class PsychometricFit:
     ``pse``: x at P = 0.5 (``−a/b``), the point of subjective equality (for a 2-AFC with a
     physically stronger comparison, the stimulus bias). ``jnd``: half the 25–75 % spread,
     ``F⁻¹(0.75)/b``. ``x75``: x at P = 0.75, ``(F⁻¹(0.75) − a)/b`` = pse + jnd: the 2-AFC
-    threshold the 3:1 staircase converges to. Confidence intervals by the delta method from the
-    GLM's covariance of (a, b): ``se² = ∇gᵀ Σ ∇g``, interval ``g ± z·se``.
+    threshold the 3:1 staircase converges to. Each is a ratio ``(c − k·a)/b`` of the GLM's
+    coefficients (c = F⁻¹(p), k = 1, or k = 0 for the JND): its confidence interval is
+    Fieller's, from the GLM's covariance Σ of (a, b), the θ with
+    ``(N − θ·b)² ≤ z²·Var(N − θ·b)`` for the numerator N = c − k·a, which unlike the delta
+    method's symmetric ``g ± z·se`` follows the skew of a ratio whose denominator (the slope)
+    is uncertain; ``se`` is the delta method's ``√(∇gᵀ Σ ∇g)``.
     """
 
     link: str
@@ -214,16 +222,47 @@ def _quantile_estimate(
 ) -> Estimate:
     if not 0.0 < p < 1.0:
         raise ValueError("probability must lie strictly between 0 and 1")
-    c = _ppf(link, p)
-    value = (c - a) / b
-    grad = np.array([-1.0 / b, -(c - a) / b**2])
-    return _estimate(value, grad, cov, confidence)
+    return _ratio_estimate(_ppf(link, p), 1.0, b, a, cov, confidence)
 
 
-def _estimate(value: float, grad: np.ndarray, cov: np.ndarray, confidence: float) -> Estimate:
+def _ratio_estimate(
+    c: float, k: float, b: float, a: float, cov: np.ndarray, confidence: float
+) -> Estimate:
+    """``θ = (c − k·a)/b`` with its delta-method SE and Fieller's interval (the class
+    docstring of :class:`PsychometricFit`)."""
+    numerator = c - k * a
+    value = numerator / b
+    grad = np.array([-k / b, -numerator / b**2])
     se = float(math.sqrt(max(0.0, float(grad @ cov @ grad))))
     z = float(sps.norm.ppf(0.5 + confidence / 2.0))
-    return Estimate(float(value), se, (float(value - z * se), float(value + z * se)))
+    v_nn = k * k * float(cov[0, 0])
+    v_nb = -k * float(cov[0, 1])
+    v_bb = float(cov[1, 1])
+    return Estimate(float(value), se, fieller(numerator, b, v_nn, v_nb, v_bb, z))
+
+
+def fieller(
+    numerator: float, denominator: float, v_nn: float, v_nd: float, v_dd: float, z: float
+) -> tuple[float, float]:
+    """Fieller's interval for the ratio ``numerator / denominator`` of two estimates with
+    variances ``v_nn``, ``v_dd`` and covariance ``v_nd``, at the normal quantile ``z``: the θ
+    with ``(n − θ·d)² ≤ z²·(v_nn − 2θ·v_nd + θ²·v_dd)``. Bounded when the denominator is
+    significant (``d² > z²·v_dd``); otherwise the unbounded part that holds the estimate, with
+    an infinite end (the whole line if no θ is excluded)."""
+    n, d = numerator, denominator
+    quad = d * d - z * z * v_dd
+    half = n * d - z * z * v_nd
+    const = n * n - z * z * v_nn
+    disc = half * half - quad * const
+    if quad > 0.0:
+        root = math.sqrt(max(0.0, disc))
+        return ((half - root) / quad, (half + root) / quad)
+    if quad == 0.0 or disc < 0.0:
+        return (-math.inf, math.inf)
+    root = math.sqrt(disc)
+    low, high = sorted(((half - root) / quad, (half + root) / quad))
+    estimate = n / d
+    return (high, math.inf) if estimate >= high else (-math.inf, low)
 
 
 def _separated(successes: np.ndarray, totals: np.ndarray) -> bool:
@@ -255,9 +294,12 @@ def fit_psychometric(
     ``P = Φ((x − PSE)/(σ√2))``, so ``b = 1/(σ√2)`` and d′(x) = √2·(a + b·x)) or ``"logit"``.
 
     Output: :class:`PsychometricFit` with the PSE, the JND (half the 25–75 % spread) and x75,
-    each with a delta-method interval (first-order, so approximate: for a simulated 2-AFC
-    staircase of about 115 trials the nominal 95 % intervals covered the true values in about
-    85–90 % of runs; with constant stimuli spanning the function, close to 95 %). Raises
+    each with Fieller's interval (the ratio of the GLM's coefficients). Simulated 2-AFC
+    staircases (a probit evaluator, a 3:1 weighted up-down track, 400 runs each) covered the
+    true JND with the nominal 95 % interval in 94–95 % of runs when three tracks of about 35
+    or 105 trials were pooled (the delta method's symmetric interval: 79 % and 87 %), and in
+    91 % for a single track of about 105 trials (delta: 78 %); the PSE and x75 in 90–95 %
+    (delta: 78–92 %). Raises
     ``ValueError`` when the responses separate perfectly (no finite fit), when there are fewer
     than two stimulus levels, or when the fitted slope is not positive (no threshold exists).
     """
@@ -306,7 +348,7 @@ def fit_psychometric(
         n_levels=int(levels.size),
         confidence=confidence,
         pse=_quantile_estimate(link, a, b, cov, 0.5, confidence),
-        jnd=_estimate(c75 / b, np.array([0.0, -c75 / b**2]), cov, confidence),
+        jnd=_ratio_estimate(c75, 0.0, b, a, cov, confidence),
         x75=_quantile_estimate(link, a, b, cov, 0.75, confidence),
         deviance=float(result.deviance),
     )

@@ -126,12 +126,15 @@ class DiscriminationOut(BaseModel):
 
 
 class EstimateOut(BaseModel):
-    """A point estimate with its standard error and two-sided interval (delta method)."""
+    """A point estimate with its delta-method standard error and two-sided interval
+    (Fieller's, for a ratio of the psychometric fit's coefficients)."""
 
     value: float
     se: float
-    ci_low: float
-    ci_high: float
+    ci_low: float | None = Field(description="null: unbounded below")
+    ci_high: float | None = Field(
+        description="null: unbounded above (the fitted slope is not significantly positive)"
+    )
 
 
 class PsychometricOut(BaseModel):

@@ -8,7 +8,7 @@ import { fmt, h, table } from "../common/dom.js";
 import { plotly } from "./charts.js";
 import { api } from "./client.js";
 
-/** @typedef {{ value: number, se: number, ci_low: number, ci_high: number }} Estimate */
+/** @typedef {{ value: number, se: number, ci_low: number | null, ci_high: number | null }} Estimate Fieller's interval; null: open on that side */
 
 /**
  * @typedef {object} Fit
@@ -52,7 +52,10 @@ const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"
 
 /** @param {Estimate | undefined} e */
 function estimate(e) {
-  return e ? `${fmt(e.value, 4)} [${fmt(e.ci_low, 4)}, ${fmt(e.ci_high, 4)}]` : "–";
+  if (!e) return "–";
+  const low = e.ci_low === null ? "(−∞" : `[${fmt(e.ci_low, 4)}`;
+  const high = e.ci_high === null ? "∞)" : `${fmt(e.ci_high, 4)}]`;
+  return `${fmt(e.value, 4)} ${low}, ${high}`;
 }
 
 /**

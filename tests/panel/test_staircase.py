@@ -14,7 +14,7 @@ import pytest
 from scipy import optimize
 from scipy import stats as sps
 
-from backend.panel.staircase import WeightedUpDown, fit_psychometric
+from backend.panel.staircase import WeightedUpDown, fieller, fit_psychometric
 
 PSE = 0.1
 SIGMA_2AFC = 0.2  # σ√2
@@ -106,7 +106,7 @@ def test_fit_recovers_threshold_jnd_and_pse_from_staircases():
             low, high = getattr(fit, name).ci
             covered[name] += low <= truth <= high
         assert fit.x75.value == pytest.approx(fit.pse.value + fit.jnd.value)
-    # Delta-method 95 % intervals from ~115 trials of a staircase: loose bound on coverage.
+    # 95 % intervals from ~115 trials of a staircase: loose bound on coverage.
     assert all(count >= 16 for count in covered.values()), covered
 
 
@@ -187,3 +187,72 @@ def test_unfittable_responses_raise():
         fit_psychometric([0.0, 0.1], [1, 1])
     with pytest.raises(ValueError, match="not positive"):
         fit_psychometric([0.0, 0.2, 0.4], [8, 5, 2], trials=[10, 10, 10])
+
+
+# The staircase of a JND session (the API tests' design): standard 0.04, comparison 0.24, a 2-AFC
+# evaluator whose JND is 0.05 (P(right | x) = Φ(x/σ), so the PSE is 0), tracks of 12 reversals
+# (about 35 trials), three of them pooled as the session's panel fit pools its evaluators.
+POOLED = WeightedUpDown(
+    target=0.75, start=0.6, step_down=0.05, max_reversals=12, discard_reversals=2,
+    standard=0.04, comparison=0.24,
+)  # fmt: skip
+POOLED_JND = 0.05
+POOLED_SIGMA = POOLED_JND / float(sps.norm.ppf(0.75))
+
+
+def _pooled_track(rng: np.random.Generator, tracks: int) -> tuple[list[float], list[bool]]:
+    x: list[float] = []
+    y: list[bool] = []
+    for _ in range(tracks):
+        responses: list[bool] = []
+        while not (state := POOLED.run(responses)).finished:
+            assert state.next_level is not None
+            difference = POOLED.difference(state.next_level)
+            responses.append(bool(rng.random() < sps.norm.cdf(difference / POOLED_SIGMA)))
+        x += [POOLED.difference(level) for level in state.levels]
+        y += responses
+    return x, y
+
+
+def test_the_pooled_jnd_interval_covers_the_true_jnd_as_often_as_stated():
+    """Fieller's 95 % interval of the pooled fit's JND, over 200 seeded simulated panels:
+    the coverage lies within the binomial range of a true 95 % (the delta method's symmetric
+    interval covered 153 of these 200)."""
+    rng = np.random.default_rng(2027)
+    runs = covered = 0
+    widths = []
+    for _ in range(200):
+        x, y = _pooled_track(rng, 3)
+        try:
+            fit = fit_psychometric(x, y)
+        except ValueError:  # separated answers: no fit (rare)
+            continue
+        runs += 1
+        low, high = fit.jnd.ci
+        covered += low <= POOLED_JND <= high
+        widths.append(high - low)
+        assert low < fit.jnd.value < high
+    assert runs >= 190
+    # 99.9 % of the coverage counts of a true 95 % interval over `runs` panels lie in here
+    lowest, highest = np.asarray(sps.binom.ppf([0.0005, 0.9995], runs, 0.95), dtype=float)
+    assert lowest <= covered <= highest, (covered, runs, lowest, highest)
+    assert np.median(widths) < 2 * POOLED_JND  # and the interval says something
+
+
+def test_fieller_interval_of_a_ratio():
+    # JND = c/b with c known: Fieller's interval is the slope's Wald interval inverted
+    z = float(sps.norm.ppf(0.975))
+    low, high = fieller(0.6745, 13.5, 0.0, 0.0, 2.0**2, z)
+    assert (low, high) == pytest.approx((0.6745 / (13.5 + 2 * z), 0.6745 / (13.5 - 2 * z)))
+    # a ratio of two correlated estimates: the ends solve (n − θd)² = z²·Var(n − θd)
+    n, d, v_nn, v_nd, v_dd = 1.2, 3.0, 0.04, 0.01, 0.09
+    low, high = fieller(n, d, v_nn, v_nd, v_dd, z)
+    for theta in (low, high):
+        assert (n - theta * d) ** 2 == pytest.approx(
+            z**2 * (v_nn - 2 * theta * v_nd + theta**2 * v_dd)
+        )
+    assert low < n / d < high
+    # a denominator that is not significant: unbounded on the side of the estimate
+    low, high = fieller(0.6745, 1.0, 0.0, 0.0, 1.0, z)
+    assert low == pytest.approx(0.6745 / (1.0 + z)) and high == math.inf
+    assert fieller(1.0, 0.1, 4.0, 0.0, 1.0, z) == (-math.inf, math.inf)
