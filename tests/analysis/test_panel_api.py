@@ -19,16 +19,22 @@ from scipy import stats as sps
 from statsmodels.stats.anova import anova_lm
 
 from tests.analysis import seed
+from tests.backend import conftest as backend_fixtures
 from tests.backend.conftest import ADMIN
+
+module_client = backend_fixtures.module_client
+client = backend_fixtures.shared_client
+"""One app per database for the module: the tests share one seeded session (a test that
+changes a score puts it back) and add their own sessions besides."""
 
 CONDITIONS = ["start_30", "start_50", "start_80", "cruise_30", "cruise_50", "tip_30_at_25"]
 RATERS = 8
 
 
-@pytest.fixture
-def replicated(client: TestClient) -> tuple[seed.Seeded, dict]:
-    session = seed.create_session(client, ADMIN, RATERS, CONDITIONS, replicates=3)
-    return session, seed.submit_replicated_scores(client, session, ADMIN)
+@pytest.fixture(scope="module")
+def replicated(module_client: TestClient) -> tuple[seed.Seeded, dict]:
+    session = seed.create_session(module_client, ADMIN, RATERS, CONDITIONS, replicates=3)
+    return session, seed.submit_replicated_scores(module_client, session, ADMIN)
 
 
 def _panel(client: TestClient, session_id: int, **params: str) -> dict:
@@ -51,6 +57,7 @@ def test_per_evaluator_statistics_match_scipy_and_numpy(
     session, given = replicated
     out = _panel(client, session.session_id)
     assert out["replicates"] == 3 and out["n_scores"] == len(given)
+    assert out["conditions"] == CONDITIONS and out["session_name"]
     assert out["indicators"] == sorted({k[3] for k in given})
     assert len(out["products"]) == 2 * len(CONDITIONS)
     rows = {(s["evaluator_id"], s["indicator"]): s for s in out["evaluator_stats"]}
@@ -237,15 +244,20 @@ def test_a_changed_score_is_analysed_at_once(
         for (rater, var, c, ind, r), v in given.items()
         if (rater, var, c, ind) == (0, variant, trial["condition"]["id"], indicator)
     }
-    new = 1 if max(current.values()) > 1 else 7
-    put = client.put(
-        f"/api/sessions/{session.session_id}/scores",
-        json={"scores": [{"trial_id": trial["id"], "indicator": indicator, "score": new}]},
-        headers=auth,
-    )
-    assert put.status_code == 200, put.text
+    replicate = client.get(f"/api/sessions/{session.session_id}/trials", headers=ADMIN).json()
+    was = current[next(t["replicate"] for t in replicate if t["id"] == trial["id"])]
+    path = f"/api/sessions/{session.session_id}/scores"
+
+    def put(value: int) -> None:
+        body = {"scores": [{"trial_id": trial["id"], "indicator": indicator, "score": value}]}
+        response = client.put(path, json=body, headers=auth)
+        assert response.status_code == 200, response.text
+
+    put(1 if max(current.values()) > 1 else 7)
     after = _panel(client, session.session_id)
+    put(was)  # the module's other tests share the session
     row = {(s["evaluator_id"], s["indicator"]): s["mse"] for s in after["evaluator_stats"]}
     old = {(s["evaluator_id"], s["indicator"]): s["mse"] for s in before["evaluator_stats"]}
     key = (session.evaluator_ids[0], indicator)
     assert row[key] != old[key]
+    assert _panel(client, session.session_id)["evaluator_stats"] == before["evaluator_stats"]
