@@ -62,6 +62,7 @@ def _open_set(client: TestClient, evaluator_id: int) -> TrialSet | None:
         ).one_or_none()
 
 
+@pytest.mark.slow  # about 300 answers through the API per database
 def test_a_simulated_evaluator_with_a_known_jnd_is_recovered(
     client: TestClient, make_session: SessionMaker
 ) -> None:
