@@ -64,6 +64,8 @@ an external powertrain's torque (e.g. an FMU stepped from Python).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 from numba import njit
@@ -83,6 +85,11 @@ from sim_core.components import (
     vcu,
 )
 from sim_core.components._util import bilerp, clip, lag_factor, lerp_table
+
+if TYPE_CHECKING:
+    from numba.core.dispatcher import Dispatcher
+
+_F = TypeVar("_F", bound=Callable[..., object])
 
 FLAG_POWER_LIMIT = 1.0
 FLAG_CHARGE_LIMIT = 2.0
@@ -176,22 +183,25 @@ def fcv_powertrain_torque(
 # ---- shared chassis --------------------------------------------------------------------------
 @njit(cache=True, inline="always")
 def chassis_step(
-    q: np.ndarray, s: np.ndarray, t_m: float, tb_fric: float, grade: float, wind: float,
-    zf_road: float, zr_road: float, dt: float,
+    q: np.ndarray, s: np.ndarray, t_m: float, tb_fric: float, sin_g: float, cos_g: float,
+    wind: float, zf_road: float, zr_road: float, dt: float,
 ) -> tuple[float, float]:  # fmt: skip
     """Reducer, half-shafts, wheels, tyres, brakes, body and pitch for one step.
 
     Inputs: motor torque at the reducer input and the friction brake torque at the wheels (both
-    axles, split by the brake bias). Returns (mid-step motor speed rad/s, motor mechanical
-    power W) for the powertrain's energy bookkeeping.
+    axles, split by the brake bias); the road grade as its sine and cosine (the grade is held
+    over a call, so they are computed once per call). Returns (mid-step motor speed rad/s,
+    motor mechanical power W) for the powertrain's energy bookkeeping.
     """
-    return chassis_step_inertia(q, s, t_m, tb_fric, grade, wind, zf_road, zr_road, dt, q[L.J_IN])
+    return chassis_step_inertia(
+        q, s, t_m, tb_fric, sin_g, cos_g, wind, zf_road, zr_road, dt, q[L.J_IN]
+    )
 
 
 @njit(cache=True, inline="always")
 def chassis_step_inertia(
-    q: np.ndarray, s: np.ndarray, t_m: float, tb_fric: float, grade: float, wind: float,
-    zf_road: float, zr_road: float, dt: float, j_in: float,
+    q: np.ndarray, s: np.ndarray, t_m: float, tb_fric: float, sin_g: float, cos_g: float,
+    wind: float, zf_road: float, zr_road: float, dt: float, j_in: float,
 ) -> tuple[float, float]:  # fmt: skip
     """:func:`chassis_step` with the inertia at the reducer output given for this step (the
     conventional powertrain adds its turbine and, locked up, its engine through the gear)."""
@@ -206,8 +216,6 @@ def chassis_step_inertia(
     m_eq = q[L.M_EQ]
     sigma = q[L.SIGMA]
     driven_rear = q[L.DRIVEN_REAR] > 0.5
-    sin_g = math.sin(grade)
-    cos_g = math.cos(grade)
 
     front = q[L.BR_FRONT]
     tb_driven = tb_fric * ((1.0 - front) if driven_rear else front)
@@ -215,7 +223,7 @@ def chassis_step_inertia(
 
     # axle loads, tyre force from the carcass deflection
     n_total = mass * L.G * cos_g
-    n_front = body.front_axle_load(mass, acc, grade, q[L.L_WB], q[L.B_CG], q[L.H_CG])
+    n_front = body.front_axle_load_sc(mass, acc, sin_g, cos_g, q[L.L_WB], q[L.B_CG], q[L.H_CG])
     n_d = (n_total - n_front) if driven_rear else n_front
     k_t = q[L.CX_LOAD] * n_d / sigma
     u = s[L.U_T]
@@ -395,10 +403,12 @@ def fcv_powertrain_energy(
 @njit(cache=True, inline="always")
 def conventional_powertrain_torque(
     q: np.ndarray, s: np.ndarray, throttle: float, brake: float, tb_demand: float, dt: float,
-    k_turbo: float,
+    k_turbo: float, throttle_prog: float,
 ) -> tuple[float, float]:  # fmt: skip
     """Engine, torque converter and automatic transmission for one step: returns (torque at
     the final-drive input N m, friction brake torque N m), like :func:`fcv_powertrain_torque`.
+    ``throttle_prog`` is the pedal's progression ``throttle ** pedal_progression`` (the pedal
+    is held over a call, so it is computed once per call).
 
     Reads the start-of-step speeds; writes the engine, converter and shift signals. The step's
     speed updates of the engine and turbine follow in :func:`conventional_powertrain_finish`.
@@ -454,7 +464,7 @@ def conventional_powertrain_torque(
     t_indmax, t_fr = engine.full_load(q, q[L.E_WTAB], we)
     t_fric = t_fr + q[L.AUX] / (q[L.E_ACC_ETA] * max(we, w_idle))
     z_load = min(t_fric / t_indmax, 1.0)
-    pedal_demand = throttle ** q[L.E_PROG] * clip((q[L.E_VMAX] - v_kph) / 2.0, 0.0, 1.0)
+    pedal_demand = throttle_prog * clip((q[L.E_VMAX] - v_kph) / 2.0, 0.0, 1.0)
     idle_load, s[L.IDLE_I] = engine.idle_controller(
         we, w_idle, s[L.IDLE_I], q[L.E_KP], q[L.E_KI], q[L.E_BAND], dt
     )
@@ -689,7 +699,21 @@ def conventional_powertrain_finish(
 
 
 # ---- composition -----------------------------------------------------------------------------
-@njit(cache=True)
+def _njit_no_refcount(fn: _F) -> Dispatcher[_F]:
+    """``njit(cache=True)`` without numba's reference counting (its ``_nrt=False`` option).
+
+    For the stepping loops: they only borrow the caller's arrays (alive for the whole call) and
+    allocate nothing, and the atomic increments and decrements of the state and parameter rows
+    handed to every inlined component would otherwise be paid on every step (about a tenth of
+    the step's time). Results are unchanged. (The option goes in as a mapping: numba's typed
+    signature of ``njit`` does not list it.)
+    """
+    options: dict[str, Any] = {"_nrt": False}
+    compiled: Dispatcher[_F] = njit(cache=True, **options)(fn)
+    return compiled
+
+
+@_njit_no_refcount
 def advance(
     x: np.ndarray, p: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int
 ) -> None:
@@ -701,21 +725,25 @@ def advance(
         s = x[iv]
         throttle = pedals[iv, 0]
         brake = pedals[iv, 1]
-        # per-call constants: exact first-order lag factors for this dt
+        # per-call constants: exact first-order lag factors for this dt, the grade's sine and
+        # cosine (the road is held over the call)
         k_brake = lag_factor(dt, q[L.BR_TAU])
+        sin_g = math.sin(env[iv, L.GRADE])
+        cos_g = math.cos(env[iv, L.GRADE])
         if q[L.PT_CONV] > 0.5:  # conventional powertrain
             k_turbo = lag_factor(dt, q[L.E_TAU_T])
+            throttle_prog = throttle ** q[L.E_PROG]
             for _ in range(n_steps):
                 tb_demand = brake_hydraulics(q, s, brake, k_brake)
                 t_m, tb_fric = conventional_powertrain_torque(
-                    q, s, throttle, brake, tb_demand, dt, k_turbo
+                    q, s, throttle, brake, tb_demand, dt, k_turbo, throttle_prog
                 )
                 j_in = conventional_output_inertia(q, s)
                 wo0 = s[L.WM]
                 wt0 = s[L.WT]
                 we0 = s[L.WE]
                 chassis_step_inertia(
-                    q, s, t_m, tb_fric, env[iv, L.GRADE], env[iv, L.WIND],
+                    q, s, t_m, tb_fric, sin_g, cos_g, env[iv, L.WIND],
                     env[iv, L.ZROAD_F], env[iv, L.ZROAD_R], dt, j_in,
                 )  # fmt: skip
                 conventional_powertrain_finish(q, s, wo0, wt0, we0, dt)
@@ -732,13 +760,13 @@ def advance(
                 q, s, throttle, brake, tb_demand, dt, k_motor, k_aj
             )
             wm_mid, p_mech = chassis_step(
-                q, s, t_m, tb_fric, env[iv, L.GRADE], env[iv, L.WIND],
+                q, s, t_m, tb_fric, sin_g, cos_g, env[iv, L.WIND],
                 env[iv, L.ZROAD_F], env[iv, L.ZROAD_R], dt,
             )  # fmt: skip
             fcv_powertrain_energy(q, s, wm_mid, p_mech, dt, k_fc, e_rc1, e_rc2, e_rc3)
 
 
-@njit(cache=True)
+@_njit_no_refcount
 def advance_chassis(
     x: np.ndarray, p: np.ndarray, motor_torque: np.ndarray, brake_torque: np.ndarray,
     env: np.ndarray, dt: float, n_steps: int,
@@ -754,10 +782,12 @@ def advance_chassis(
         q = p[0] if shared else p[iv]
         s = x[iv]
         s[L.TQ_M] = motor_torque[iv]
+        sin_g = math.sin(env[iv, L.GRADE])
+        cos_g = math.cos(env[iv, L.GRADE])
         for _ in range(n_steps):
             s[L.FLAGS] = 0.0
             chassis_step(
-                q, s, motor_torque[iv], brake_torque[iv], env[iv, L.GRADE], env[iv, L.WIND],
+                q, s, motor_torque[iv], brake_torque[iv], sin_g, cos_g, env[iv, L.WIND],
                 env[iv, L.ZROAD_F], env[iv, L.ZROAD_R], dt,
             )  # fmt: skip
 

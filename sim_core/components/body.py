@@ -29,8 +29,18 @@ def front_axle_load(
     mass: float, accel: float, grade: float, wheelbase: float, b_cg: float, h_cg: float
 ) -> float:
     """Quasi-static front axle load (N) with longitudinal load transfer, limited to 5..95 %."""
-    n_total = mass * G * math.cos(grade)
-    n_front = n_total * b_cg / wheelbase - mass * (accel + G * math.sin(grade)) * h_cg / wheelbase
+    return front_axle_load_sc(mass, accel, math.sin(grade), math.cos(grade), wheelbase, b_cg, h_cg)
+
+
+@njit(cache=True, inline="always")
+def front_axle_load_sc(
+    mass: float, accel: float, sin_grade: float, cos_grade: float, wheelbase: float,
+    b_cg: float, h_cg: float,
+) -> float:  # fmt: skip
+    """:func:`front_axle_load` from the sine and cosine of the grade (for a caller that holds
+    the grade over many steps and computes them once)."""
+    n_total = mass * G * cos_grade
+    n_front = n_total * b_cg / wheelbase - mass * (accel + G * sin_grade) * h_cg / wheelbase
     return clip(n_front, 0.05 * n_total, 0.95 * n_total)
 
 

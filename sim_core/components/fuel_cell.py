@@ -36,7 +36,7 @@ from sim_core.layout import (
 )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cell_voltage(q: np.ndarray, j: float) -> float:
     """Cell voltage (V) at current density j (A/cm², 0 <= j < j_lim)."""
     return float(
@@ -53,7 +53,7 @@ def bop_power(q: np.ndarray, i: float) -> float:
     return float(q[BOP0] + q[BOP1] * i + q[BOP2] * i * i)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def current_for_net_power(q: np.ndarray, p_net: float) -> float:
     """Stack current (A) whose net power is p_net (W), on the rising branch [0, I_cap].
 
