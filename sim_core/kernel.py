@@ -23,9 +23,10 @@ Physics per step (sign conventions: + forward, + nose up, + discharge, torques +
    on front and rear suspension driven by the inertial pitch moment and road heights.
 6. Power: energy management requests fuel-cell net power (demand + SOC hold), which follows
    through a lag and rate limits (air supply); the stack current is solved on the rising branch
-   of U_cell = U_oc - A asinh(j/2 j0) - j R + B ln(1 - j/j_lim) (eq. 1-2 extended), hydrogen
-   by Faraday's law; current-type DC/DC V1 I1 Eff = V2 I (eq. 7); the battery (OCV(SOC) - I R0
-   - sum of RC pairs, eq. 3-4, exact exponential update) supplies the rest of the bus power.
+   of U_cell = U_oc - A asinh(j/2 j0) - j R + B ln(1 - j/j_lim) (eq. 1-2 extended), continuing
+   from the last step's operating point, hydrogen by Faraday's law; current-type DC/DC
+   V1 I1 Eff = V2 I (eq. 7); the battery (OCV(SOC) - I R0 - sum of RC pairs, eq. 3-4, exact
+   exponential update) supplies the rest of the bus power.
 
 7. Conventional powertrain (instead of 2, 3 and 6, chosen per vehicle by its parameter row):
    engine (torque-based pedal-to-load map, manifold filling lag, optional turbo lag, idle-speed
@@ -343,7 +344,11 @@ def fcv_powertrain_energy(
         )
     else:  # stopping: output falls at the fall rate, then the stack and its BoP are off
         p_net = max(s[L.FC_PNET] - q[L.FC_DOWN] * dt, 0.0)
-    i_fc = fuel_cell.current_for_net_power(q, p_net)
+    # the stack current continues from the last step's exact operating point (a third-order
+    # step along the polarization curve, 1e-10 of the current; the full solve when the stack
+    # starts): the power booked below is exact at the current found, so the energy balance
+    # closes as before
+    i_fc = fuel_cell.current_from_previous(q, p_net, s[L.FC_I], s[L.FC_PNET], s[L.FC_V])
     v_fc = q[L.FC_N] * fuel_cell.cell_voltage(q, i_fc / q[L.FC_AREA])
     p_stack = v_fc * i_fc
     p_bop = fuel_cell.bop_power(q, i_fc) if i_fc > 0.0 else 0.0

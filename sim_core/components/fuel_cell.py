@@ -80,6 +80,60 @@ def current_for_net_power(q: np.ndarray, p_net: float) -> float:
     return i
 
 
+# The warm start's step is accepted while its cubic correction is below this share of the
+# current: the error left after it (fourth order in the move) is then below 1e-10 of the current
+# (about 0.01 mW at rated power); larger moves (the stack starting, fast ramps at long time
+# steps) take the full solve.
+WARM_CUBIC_MAX = 1e-8
+
+
+@njit(cache=True, inline="always")
+def current_from_previous(
+    q: np.ndarray, p_net: float, i_prev: float, p_prev: float, v_prev: float
+) -> float:
+    """Stack current (A) whose net power is p_net (W), continuing from the last step's operating
+    point: current i_prev, with net power p_prev and stack voltage v_prev exactly there.
+
+    The net power g(I) = N U(I / A) I - P_BoP(I) is expanded about i_prev to third order (its
+    derivatives are algebraic: no logarithm is evaluated, the value g(i_prev) = p_prev is known):
+    the root of the quadratic model, corrected by the cubic term, is the new current. The caller
+    then evaluates the cell voltage there, so the net power it books is exact at that current:
+    an error of this solve only moves the operating point along the curve, never the energy
+    balance, and the next step again starts from an exact point. Without a previous point, or
+    when the cubic correction exceeds WARM_CUBIC_MAX of the current, :func:`current_for_net_power`
+    solves from scratch.
+    """
+    if p_net <= 0.0:
+        return 0.0
+    if i_prev > 0.0 and p_prev > 0.0:
+        area = q[FC_AREA]
+        n_cells = q[FC_N]
+        tafel = q[FC_TAFEL]
+        conc = q[FC_BCONC]
+        j = i_prev / area
+        w2 = 4.0 * q[FC_J0] * q[FC_J0]
+        h = j * j + w2
+        root_h = math.sqrt(h)
+        c = q[FC_JLIM] - j
+        # dU/dj, d2U/dj2, d3U/dj3; then dg/dI, d2g/dI2, d3g/dI3
+        du = -tafel / root_h - q[FC_RASR] - conc / c
+        d2u = tafel * j / (h * root_h) - conc / (c * c)
+        d3u = tafel * (w2 - 2.0 * j * j) / (h * h * root_h) - 2.0 * conc / (c * c * c)
+        dg = v_prev + n_cells * j * du - (q[BOP1] + 2.0 * q[BOP2] * i_prev)
+        d2g = n_cells / area * (2.0 * du + j * d2u) - 2.0 * q[BOP2]
+        d3g = n_cells / (area * area) * (3.0 * d2u + j * d3u)
+        r = p_net - p_prev
+        disc = dg * dg + 2.0 * d2g * r
+        if dg > 0.0 and disc > 0.0:
+            step = 2.0 * r / (dg + math.sqrt(disc))  # root of g' d + g'' d^2 / 2 = r
+            slope = dg + d2g * step
+            if slope > 0.0:
+                cubic = d3g * step * step * step / (6.0 * slope)
+                if abs(cubic) <= WARM_CUBIC_MAX * i_prev:
+                    return float(min(i_prev + step - cubic, q[FC_ICAP]))
+    return current_for_net_power(q, p_net)
+
+
 @njit(cache=True, inline="always")
 def power_response(
     p_prev: float, p_request: float, k_lag: float, up_step: float, down_step: float

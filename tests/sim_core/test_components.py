@@ -96,6 +96,38 @@ def test_stack_current_solve_near_the_peak() -> None:
         assert p == pytest.approx(frac * Q[L.FC_PCAP], rel=1e-3)
 
 
+def _operating_point(p_target: float) -> tuple[float, float, float]:
+    """(current, exact net power there, stack voltage there) of the full solve for p_target."""
+    fc = PARAMS.fcv_fuel_cell
+    i = fuel_cell.current_for_net_power(Q, p_target)
+    return i, float(fc.net_power(i)), fc.cell_count * float(fc.cell_voltage(i / fc.active_area_cm2))
+
+
+@given(st.floats(0.02, 0.99), st.floats(-1.0, 1.0))
+@settings(max_examples=300, deadline=None)  # deadline: see the solve test above
+def test_warm_started_current_continues_from_the_last_step(frac: float, move: float) -> None:
+    # from the last step's exact operating point, a request that moved by up to a few hundred
+    # watts (the rate limits allow 80 W up and 400 W down per millisecond) is met to 1e-9
+    i0, p0, v0 = _operating_point(frac * PARAMS.fcv_fuel_cell.max_power_W)
+    p_new = p0 + move * 400.0
+    i = fuel_cell.current_from_previous(Q, p_new, i0, p0, v0)
+    assert i == pytest.approx(fuel_cell.current_for_net_power(Q, p_new), rel=1e-9)
+    assert float(PARAMS.fcv_fuel_cell.net_power(i)) == pytest.approx(p_new, rel=1e-9)
+
+
+def test_warm_start_falls_back_to_the_full_solve() -> None:
+    i0, p0, v0 = _operating_point(60000.0)
+    for p_new in (80000.0, 30000.0):  # far beyond a step: the cubic correction is too large
+        assert fuel_cell.current_from_previous(Q, p_new, i0, p0, v0) == (
+            fuel_cell.current_for_net_power(Q, p_new)
+        )
+    # no previous point (the stack was off): the full solve; no request: no current
+    assert fuel_cell.current_from_previous(Q, 5000.0, 0.0, 0.0, 0.0) == (
+        fuel_cell.current_for_net_power(Q, 5000.0)
+    )
+    assert fuel_cell.current_from_previous(Q, 0.0, i0, p0, v0) == 0.0
+
+
 def test_net_power_rises_up_to_the_solve_cap() -> None:
     i = np.linspace(0.0, Q[L.FC_ICAP], 2000)
     assert np.all(np.diff(PARAMS.fcv_fuel_cell.net_power(i)) > 0)
