@@ -704,13 +704,12 @@ def conventional_powertrain_finish(
 
 
 # ---- composition -----------------------------------------------------------------------------
-def _njit_no_refcount(fn: _F) -> Dispatcher[_F]:
-    """``njit(cache=True)`` without numba's reference counting (its ``_nrt=False`` option).
-
-    For the stepping loops: they only borrow the caller's arrays (alive for the whole call) and
+def _njit_loop(fn: _F) -> Dispatcher[_F]:
+    """``njit(cache=True)`` without numba's reference counting (its ``_nrt=False`` option), for
+    the stepping loops: they only borrow the caller's arrays (alive for the whole call) and
     allocate nothing, and the atomic increments and decrements of the state and parameter rows
     handed to every inlined component would otherwise be paid on every step (about a tenth of
-    the step's time). Results are unchanged. (The option goes in as a mapping: numba's typed
+    its time). Results are unchanged. (The option goes in as a mapping: numba's typed
     signature of ``njit`` does not list it.)
     """
     options: dict[str, Any] = {"_nrt": False}
@@ -718,7 +717,81 @@ def _njit_no_refcount(fn: _F) -> Dispatcher[_F]:
     return compiled
 
 
-@_njit_no_refcount
+def _njit_loop_fma(fn: _F) -> Dispatcher[_F]:
+    """:func:`_njit_loop` with fused multiply-add (``fastmath={"contract"}``, the only fast-math
+    flag): ``a * b + c`` is one instruction, rounded once instead of twice (a fuel cell
+    vehicle's step takes about 5 % less time). No reassociation, and NaN, infinities and signed
+    zeros keep their IEEE meaning; a result moves by rounding only (the fuel cell matrix's
+    metrics by under 1e-6 relative).
+
+    For the fuel cell powertrain and the chassis only. The conventional powertrain is compiled
+    without it: its clutch and converter logic relies on exact identities (a slip
+    ``w_turbine - ratio * w_out`` is exactly 0 while a gear holds the turbine at
+    ``ratio * w_out``), which a fused ``w_turbine - ratio * w_out`` no longer keeps.
+    """
+    options: dict[str, Any] = {"_nrt": False, "fastmath": {"contract"}}
+    compiled: Dispatcher[_F] = njit(cache=True, **options)(fn)
+    return compiled
+
+
+@_njit_loop_fma
+def advance_fcv(
+    q: np.ndarray, s: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int
+) -> None:
+    """Advance one fuel cell vehicle (parameter row ``q``, state row ``s``, its pedals and
+    environment rows) by n_steps steps of dt s."""
+    throttle = pedals[0]
+    brake = pedals[1]
+    # per-call constants: exact first-order lag factors for this dt, the grade's sine and
+    # cosine (the road is held over the call)
+    k_brake = lag_factor(dt, q[L.BR_TAU])
+    sin_g = math.sin(env[L.GRADE])
+    cos_g = math.cos(env[L.GRADE])
+    k_motor = lag_factor(dt, q[L.MOT_TAU])
+    k_fc = lag_factor(dt, q[L.FC_TAU])
+    k_aj = lag_factor(dt, q[L.VCU_AJ_TAU])
+    e_rc1 = math.exp(-dt / q[L.RC_TAU1])
+    e_rc2 = math.exp(-dt / q[L.RC_TAU1 + 1])
+    e_rc3 = math.exp(-dt / q[L.RC_TAU1 + 2])
+    for _ in range(n_steps):
+        tb_demand = brake_hydraulics(q, s, brake, k_brake)
+        t_m, tb_fric = fcv_powertrain_torque(q, s, throttle, brake, tb_demand, dt, k_motor, k_aj)
+        wm_mid, p_mech = chassis_step(
+            q, s, t_m, tb_fric, sin_g, cos_g, env[L.WIND], env[L.ZROAD_F], env[L.ZROAD_R], dt
+        )
+        fcv_powertrain_energy(q, s, wm_mid, p_mech, dt, k_fc, e_rc1, e_rc2, e_rc3)
+
+
+@_njit_loop
+def advance_conventional(
+    q: np.ndarray, s: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int
+) -> None:
+    """Advance one conventional vehicle like :func:`advance_fcv`."""
+    throttle = pedals[0]
+    brake = pedals[1]
+    # per-call constants: see advance_fcv; the pedal's progression too
+    k_brake = lag_factor(dt, q[L.BR_TAU])
+    sin_g = math.sin(env[L.GRADE])
+    cos_g = math.cos(env[L.GRADE])
+    k_turbo = lag_factor(dt, q[L.E_TAU_T])
+    throttle_prog = throttle ** q[L.E_PROG]
+    for _ in range(n_steps):
+        tb_demand = brake_hydraulics(q, s, brake, k_brake)
+        t_m, tb_fric = conventional_powertrain_torque(
+            q, s, throttle, brake, tb_demand, dt, k_turbo, throttle_prog
+        )
+        j_in = conventional_output_inertia(q, s)
+        wo0 = s[L.WM]
+        wt0 = s[L.WT]
+        we0 = s[L.WE]
+        chassis_step_inertia(
+            q, s, t_m, tb_fric, sin_g, cos_g, env[L.WIND], env[L.ZROAD_F], env[L.ZROAD_R], dt,
+            j_in,
+        )  # fmt: skip
+        conventional_powertrain_finish(q, s, wo0, wt0, we0, dt)
+
+
+@_njit_loop
 def advance(
     x: np.ndarray, p: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int
 ) -> None:
@@ -727,51 +800,13 @@ def advance(
     shared = p.shape[0] == 1
     for iv in range(x.shape[0]):
         q = p[0] if shared else p[iv]
-        s = x[iv]
-        throttle = pedals[iv, 0]
-        brake = pedals[iv, 1]
-        # per-call constants: exact first-order lag factors for this dt, the grade's sine and
-        # cosine (the road is held over the call)
-        k_brake = lag_factor(dt, q[L.BR_TAU])
-        sin_g = math.sin(env[iv, L.GRADE])
-        cos_g = math.cos(env[iv, L.GRADE])
-        if q[L.PT_CONV] > 0.5:  # conventional powertrain
-            k_turbo = lag_factor(dt, q[L.E_TAU_T])
-            throttle_prog = throttle ** q[L.E_PROG]
-            for _ in range(n_steps):
-                tb_demand = brake_hydraulics(q, s, brake, k_brake)
-                t_m, tb_fric = conventional_powertrain_torque(
-                    q, s, throttle, brake, tb_demand, dt, k_turbo, throttle_prog
-                )
-                j_in = conventional_output_inertia(q, s)
-                wo0 = s[L.WM]
-                wt0 = s[L.WT]
-                we0 = s[L.WE]
-                chassis_step_inertia(
-                    q, s, t_m, tb_fric, sin_g, cos_g, env[iv, L.WIND],
-                    env[iv, L.ZROAD_F], env[iv, L.ZROAD_R], dt, j_in,
-                )  # fmt: skip
-                conventional_powertrain_finish(q, s, wo0, wt0, we0, dt)
-            continue
-        k_motor = lag_factor(dt, q[L.MOT_TAU])
-        k_fc = lag_factor(dt, q[L.FC_TAU])
-        k_aj = lag_factor(dt, q[L.VCU_AJ_TAU])
-        e_rc1 = math.exp(-dt / q[L.RC_TAU1])
-        e_rc2 = math.exp(-dt / q[L.RC_TAU1 + 1])
-        e_rc3 = math.exp(-dt / q[L.RC_TAU1 + 2])
-        for _ in range(n_steps):
-            tb_demand = brake_hydraulics(q, s, brake, k_brake)
-            t_m, tb_fric = fcv_powertrain_torque(
-                q, s, throttle, brake, tb_demand, dt, k_motor, k_aj
-            )
-            wm_mid, p_mech = chassis_step(
-                q, s, t_m, tb_fric, sin_g, cos_g, env[iv, L.WIND],
-                env[iv, L.ZROAD_F], env[iv, L.ZROAD_R], dt,
-            )  # fmt: skip
-            fcv_powertrain_energy(q, s, wm_mid, p_mech, dt, k_fc, e_rc1, e_rc2, e_rc3)
+        if q[L.PT_CONV] > 0.5:
+            advance_conventional(q, x[iv], pedals[iv], env[iv], dt, n_steps)
+        else:
+            advance_fcv(q, x[iv], pedals[iv], env[iv], dt, n_steps)
 
 
-@_njit_no_refcount
+@_njit_loop_fma
 def advance_chassis(
     x: np.ndarray, p: np.ndarray, motor_torque: np.ndarray, brake_torque: np.ndarray,
     env: np.ndarray, dt: float, n_steps: int,
