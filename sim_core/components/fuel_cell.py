@@ -80,11 +80,11 @@ def current_for_net_power(q: np.ndarray, p_net: float) -> float:
     return i
 
 
-# The warm start's step is accepted while its cubic correction is below this share of the
-# current: the error left after it (fourth order in the move) is then below 1e-10 of the current
-# (about 0.01 mW at rated power); larger moves (the stack starting, fast ramps at long time
-# steps) take the full solve.
-WARM_CUBIC_MAX = 1e-8
+# The warm start is accepted while the third-order term of its step is below this share of the
+# current: the error left (fourth order in the move) is then below 1e-10 of the current (about
+# 0.01 mW at rated power); larger moves (the stack starting, fast ramps at long time steps)
+# take the full solve.
+WARM_THIRD_ORDER_MAX = 1e-8
 
 
 @njit(cache=True, inline="always")
@@ -94,14 +94,15 @@ def current_from_previous(
     """Stack current (A) whose net power is p_net (W), continuing from the last step's operating
     point: current i_prev, with net power p_prev and stack voltage v_prev exactly there.
 
-    The net power g(I) = N U(I / A) I - P_BoP(I) is expanded about i_prev to third order (its
-    derivatives are algebraic: no logarithm is evaluated, the value g(i_prev) = p_prev is known):
-    the root of the quadratic model, corrected by the cubic term, is the new current. The caller
-    then evaluates the cell voltage there, so the net power it books is exact at that current:
-    an error of this solve only moves the operating point along the curve, never the energy
-    balance, and the next step again starts from an exact point. Without a previous point, or
-    when the cubic correction exceeds WARM_CUBIC_MAX of the current, :func:`current_for_net_power`
-    solves from scratch.
+    The net power g(I) = N U(I / A) I - P_BoP(I) is expanded about i_prev to third order; its
+    derivatives g1, g2, g3 are algebraic (no logarithm is evaluated) and g(i_prev) = p_prev is
+    known. The series reversion of g(i_prev + d) = p_net, d = e - a e^2 + (2 a^2 - b) e^3 with
+    e = (p_net - p_prev) / g1, a = g2 / (2 g1) and b = g3 / (6 g1), gives the new current with
+    no division on the way from p_net. The caller then evaluates the cell voltage there, so the
+    net power it books is exact at that current: an error of this solve only moves the
+    operating point along the curve, never the energy balance, and the next step again starts
+    from an exact point. Without a previous point, or when the third-order term exceeds
+    WARM_THIRD_ORDER_MAX of the current, :func:`current_for_net_power` solves from scratch.
     """
     if p_net <= 0.0:
         return 0.0
@@ -113,24 +114,26 @@ def current_from_previous(
         j = i_prev / area
         w2 = 4.0 * q[FC_J0] * q[FC_J0]
         h = j * j + w2
-        root_h = math.sqrt(h)
-        c = q[FC_JLIM] - j
-        # dU/dj, d2U/dj2, d3U/dj3; then dg/dI, d2g/dI2, d3g/dI3
-        du = -tafel / root_h - q[FC_RASR] - conc / c
-        d2u = tafel * j / (h * root_h) - conc / (c * c)
-        d3u = tafel * (w2 - 2.0 * j * j) / (h * h * root_h) - 2.0 * conc / (c * c * c)
-        dg = v_prev + n_cells * j * du - (q[BOP1] + 2.0 * q[BOP2] * i_prev)
-        d2g = n_cells / area * (2.0 * du + j * d2u) - 2.0 * q[BOP2]
-        d3g = n_cells / (area * area) * (3.0 * d2u + j * d3u)
-        r = p_net - p_prev
-        disc = dg * dg + 2.0 * d2g * r
-        if dg > 0.0 and disc > 0.0:
-            step = 2.0 * r / (dg + math.sqrt(disc))  # root of g' d + g'' d^2 / 2 = r
-            slope = dg + d2g * step
-            if slope > 0.0:
-                cubic = d3g * step * step * step / (6.0 * slope)
-                if abs(cubic) <= WARM_CUBIC_MAX * i_prev:
-                    return float(min(i_prev + step - cubic, q[FC_ICAP]))
+        inv_rh = 1.0 / math.sqrt(h)
+        inv_h = inv_rh * inv_rh
+        inv_c = 1.0 / (q[FC_JLIM] - j)
+        # dU/dj, d2U/dj2 and d3U/dj3 at i_prev, then g1 = dg/dI
+        du = -tafel * inv_rh - q[FC_RASR] - conc * inv_c
+        d2u = tafel * j * inv_h * inv_rh - conc * inv_c * inv_c
+        d3u = tafel * (w2 - 2.0 * j * j) * inv_h * inv_h * inv_rh - 2.0 * conc * inv_c**3
+        g1 = v_prev + n_cells * j * du - (q[BOP1] + 2.0 * q[BOP2] * i_prev)
+        if g1 > 0.0:
+            inv_g1 = 1.0 / g1
+            g2 = n_cells / area * (2.0 * du + j * d2u) - 2.0 * q[BOP2]
+            g3 = n_cells / (area * area) * (3.0 * d2u + j * d3u)
+            a = 0.5 * g2 * inv_g1
+            b = g3 * inv_g1 / 6.0
+            e = (p_net - p_prev) * inv_g1
+            e3 = e * e * e
+            # the size of the third-order term, from both its parts (their difference can
+            # vanish while the fourth order does not)
+            if (2.0 * a * a + abs(b)) * abs(e3) <= WARM_THIRD_ORDER_MAX * i_prev:
+                return float(min(i_prev + e - a * e * e + (2.0 * a * a - b) * e3, q[FC_ICAP]))
     return current_for_net_power(q, p_net)
 
 

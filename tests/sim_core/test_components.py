@@ -115,9 +115,22 @@ def test_warm_started_current_continues_from_the_last_step(frac: float, move: fl
     assert float(PARAMS.fcv_fuel_cell.net_power(i)) == pytest.approx(p_new, rel=1e-9)
 
 
+def test_warm_start_is_accurate_or_falls_back_for_any_move() -> None:
+    # moves of up to 3 % of the current, far beyond a millisecond's, over the whole rising branch:
+    # the step is taken only where it stays accurate (else the full solve), also where its
+    # third-order coefficient vanishes (near a fifth of the rated power for this stack)
+    fc = PARAMS.fcv_fuel_cell
+    for frac in np.linspace(0.005, 0.999, 120):
+        i0, p0, v0 = _operating_point(frac * fc.max_power_W)
+        for move in (-0.03, -0.01, -0.003, 0.003, 0.01, 0.03):
+            i_true = i0 * (1.0 + move)
+            i = fuel_cell.current_from_previous(Q, float(fc.net_power(i_true)), i0, p0, v0)
+            assert i == pytest.approx(i_true, rel=1e-9)
+
+
 def test_warm_start_falls_back_to_the_full_solve() -> None:
     i0, p0, v0 = _operating_point(60000.0)
-    for p_new in (80000.0, 30000.0):  # far beyond a step: the cubic correction is too large
+    for p_new in (80000.0, 30000.0):  # far beyond a step: its third-order term is too large
         assert fuel_cell.current_from_previous(Q, p_new, i0, p0, v0) == (
             fuel_cell.current_for_net_power(Q, p_new)
         )
