@@ -734,25 +734,33 @@ def _njit_loop_fma(fn: _F) -> Dispatcher[_F]:
     return compiled
 
 
+@njit(cache=True, inline="always")
+def fcv_call_factors(q: np.ndarray, dt: float) -> tuple[float, float, float, float, float, float]:
+    """Per-call constants of a fuel cell vehicle for this dt: the exact first-order lag factors
+    of the motor, the fuel cell and the anti-jerk filter and the decays of the battery's three
+    RC pairs (the brake's lag factor is :func:`lag_factor` of its time constant)."""
+    return (
+        lag_factor(dt, q[L.MOT_TAU]),
+        lag_factor(dt, q[L.FC_TAU]),
+        lag_factor(dt, q[L.VCU_AJ_TAU]),
+        math.exp(-dt / q[L.RC_TAU1]),
+        math.exp(-dt / q[L.RC_TAU1 + 1]),
+        math.exp(-dt / q[L.RC_TAU1 + 2]),
+    )
+
+
 @_njit_loop_fma
 def advance_fcv(
-    q: np.ndarray, s: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int
-) -> None:
+    q: np.ndarray, s: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int,
+    k_brake: float, factors: tuple[float, float, float, float, float, float], sin_g: float,
+    cos_g: float,
+) -> None:  # fmt: skip
     """Advance one fuel cell vehicle (parameter row ``q``, state row ``s``, its pedals and
-    environment rows) by n_steps steps of dt s."""
+    environment rows) by n_steps steps of dt s, with the per-call constants :func:`advance`
+    computed: the brake's lag factor, :func:`fcv_call_factors`, the grade's sine and cosine."""
     throttle = pedals[0]
     brake = pedals[1]
-    # per-call constants: exact first-order lag factors for this dt, the grade's sine and
-    # cosine (the road is held over the call)
-    k_brake = lag_factor(dt, q[L.BR_TAU])
-    sin_g = math.sin(env[L.GRADE])
-    cos_g = math.cos(env[L.GRADE])
-    k_motor = lag_factor(dt, q[L.MOT_TAU])
-    k_fc = lag_factor(dt, q[L.FC_TAU])
-    k_aj = lag_factor(dt, q[L.VCU_AJ_TAU])
-    e_rc1 = math.exp(-dt / q[L.RC_TAU1])
-    e_rc2 = math.exp(-dt / q[L.RC_TAU1 + 1])
-    e_rc3 = math.exp(-dt / q[L.RC_TAU1 + 2])
+    k_motor, k_fc, k_aj, e_rc1, e_rc2, e_rc3 = factors
     for _ in range(n_steps):
         tb_demand = brake_hydraulics(q, s, brake, k_brake)
         t_m, tb_fric = fcv_powertrain_torque(q, s, throttle, brake, tb_demand, dt, k_motor, k_aj)
@@ -764,17 +772,14 @@ def advance_fcv(
 
 @_njit_loop
 def advance_conventional(
-    q: np.ndarray, s: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int
-) -> None:
-    """Advance one conventional vehicle like :func:`advance_fcv`."""
+    q: np.ndarray, s: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int,
+    k_brake: float, k_turbo: float, sin_g: float, cos_g: float,
+) -> None:  # fmt: skip
+    """Advance one conventional vehicle like :func:`advance_fcv`; ``k_turbo`` is the turbo's
+    lag factor."""
     throttle = pedals[0]
     brake = pedals[1]
-    # per-call constants: see advance_fcv; the pedal's progression too
-    k_brake = lag_factor(dt, q[L.BR_TAU])
-    sin_g = math.sin(env[L.GRADE])
-    cos_g = math.cos(env[L.GRADE])
-    k_turbo = lag_factor(dt, q[L.E_TAU_T])
-    throttle_prog = throttle ** q[L.E_PROG]
+    throttle_prog = throttle ** q[L.E_PROG]  # the pedal is held over the call
     for _ in range(n_steps):
         tb_demand = brake_hydraulics(q, s, brake, k_brake)
         t_m, tb_fric = conventional_powertrain_torque(
@@ -796,14 +801,41 @@ def advance(
     x: np.ndarray, p: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int
 ) -> None:
     """Advance every vehicle of ``x`` (n, N_STATE) in place by n_steps steps of dt s; each row
-    runs its own powertrain (fuel cell or conventional, by its parameter row)."""
+    runs its own powertrain (fuel cell or conventional, by its parameter row).
+
+    The per-call constants (exact lag factors for dt, the grade's sine and cosine: pedals and
+    road are held over the call) are computed once per parameter row and per grade: once for
+    the whole batch when every vehicle shares one row and one grade.
+    """
     shared = p.shape[0] == 1
+    last_row = -1
+    k_brake = 0.0
+    k_turbo = 0.0
+    factors = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    grade = math.nan
+    sin_g = 0.0
+    cos_g = 1.0
     for iv in range(x.shape[0]):
-        q = p[0] if shared else p[iv]
-        if q[L.PT_CONV] > 0.5:
-            advance_conventional(q, x[iv], pedals[iv], env[iv], dt, n_steps)
+        row = 0 if shared else iv
+        q = p[row]
+        conventional = q[L.PT_CONV] > 0.5
+        if row != last_row:
+            last_row = row
+            k_brake = lag_factor(dt, q[L.BR_TAU])
+            if conventional:
+                k_turbo = lag_factor(dt, q[L.E_TAU_T])
+            else:
+                factors = fcv_call_factors(q, dt)
+        if env[iv, L.GRADE] != grade:
+            grade = env[iv, L.GRADE]
+            sin_g = math.sin(grade)
+            cos_g = math.cos(grade)
+        if conventional:
+            advance_conventional(
+                q, x[iv], pedals[iv], env[iv], dt, n_steps, k_brake, k_turbo, sin_g, cos_g
+            )
         else:
-            advance_fcv(q, x[iv], pedals[iv], env[iv], dt, n_steps)
+            advance_fcv(q, x[iv], pedals[iv], env[iv], dt, n_steps, k_brake, factors, sin_g, cos_g)
 
 
 @_njit_loop_fma
