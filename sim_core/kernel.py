@@ -142,14 +142,17 @@ def fcv_powertrain_torque(
     # derating to the electrical power available now
     soc = s[L.SOC]
     v_bat = s[L.BAT_V]
-    p_dis = min(q[L.BAT_PDIS], q[L.BAT_IMAX] * v_bat) * clip((soc - q[L.SOC_MIN]) / 0.05, 0.0, 1.0)
-    p_chg = min(q[L.BAT_PCHG], q[L.BAT_IMAX] * v_bat) * clip((q[L.SOC_MAX] - soc) / 0.05, 0.0, 1.0)
+    # (quotients by numbers known before the step's chain from the last step's battery and
+    # DC/DC state reaches them are taken as products with their reciprocals: the divisions then
+    # run beside the chain, not in it; the results differ from the quotients by rounding only)
+    p_dis = min(q[L.BAT_PDIS], q[L.BAT_IMAX] * v_bat) * clip((soc - q[L.SOC_MIN]) * 20.0, 0.0, 1.0)
+    p_chg = min(q[L.BAT_PCHG], q[L.BAT_IMAX] * v_bat) * clip((q[L.SOC_MAX] - soc) * 20.0, 0.0, 1.0)
     p_dc_now = s[L.DC_P2]
     eta_m_now = s[L.ETA_M]
     p_elec_max = max(p_dc_now + p_dis - q[L.AUX], 0.0)
     p_regen_max = max(p_chg - p_dc_now + q[L.AUX], 0.0)
-    t_hi = min(t_env, p_elec_max * eta_m_now / w_safe)
-    t_lo = -min(regen_env, p_regen_max / (eta_m_now * w_safe))
+    t_hi = min(t_env, p_elec_max * (eta_m_now / w_safe))
+    t_lo = -min(regen_env, p_regen_max * (1.0 / (eta_m_now * w_safe)))
     if t_hi < t_env and t_req > t_hi:
         flags += FLAG_POWER_LIMIT
     if -t_lo < regen_env and t_req < t_lo:
@@ -349,7 +352,7 @@ def fcv_powertrain_energy(
     # starts): the power booked below is exact at the current found, so the energy balance
     # closes as before
     i_fc = fuel_cell.current_from_previous(q, p_net, s[L.FC_I], s[L.FC_PNET], s[L.FC_V])
-    v_fc = q[L.FC_N] * fuel_cell.cell_voltage(q, i_fc / q[L.FC_AREA])
+    v_fc = fuel_cell.stack_voltage(q, i_fc)
     p_stack = v_fc * i_fc
     p_bop = fuel_cell.bop_power(q, i_fc) if i_fc > 0.0 else 0.0
     p_net = p_stack - p_bop  # exact net power at the solved current
@@ -360,7 +363,7 @@ def fcv_powertrain_energy(
 
     # DC/DC, current type (eq. 7)
     p1 = max(p_net, 0.0)
-    eta_dc = lerp_table(q, L.DCDC0, L.N_DCDC, p1 / q[L.DC_PRATED])
+    eta_dc = lerp_table(q, L.DCDC0, L.N_DCDC, p1 * (1.0 / q[L.DC_PRATED]))  # (see the VCU)
     if p1 > 0.0:
         s[L.DC_EFF] = eta_dc  # the last efficiency under load feeds the next request
     i1 = p1 / v_fc if v_fc > 0.0 else 0.0
@@ -1030,7 +1033,7 @@ def settle(x: np.ndarray, p: np.ndarray, speed_mps: np.ndarray, soc: np.ndarray)
             q[L.FC_PMAX],
         )
         i_fc = fuel_cell.current_for_net_power(q, p_req)
-        v_fc = q[L.FC_N] * fuel_cell.cell_voltage(q, i_fc / q[L.FC_AREA])
+        v_fc = fuel_cell.stack_voltage(q, i_fc)
         p_bop = fuel_cell.bop_power(q, i_fc)
         p_net = v_fc * i_fc - p_bop
         eta_dc = lerp_table(q, L.DCDC0, L.N_DCDC, p_net / q[L.DC_PRATED])

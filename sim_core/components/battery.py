@@ -24,12 +24,13 @@ def terminal_current(v_eff: float, r0: float, p_terminal: float) -> float:
     """Current (A) delivering p_terminal (W) at the terminals: I (v_eff - I R0) = P.
 
     v_eff = OCV - sum V_rc. Beyond the maximum transferable power v_eff²/(4 R0) it returns the
-    current of maximum power.
+    current of maximum power. (The root is scaled by 1 / (2 R0), formed apart from it: no
+    division follows the square root.)
     """
     disc = v_eff * v_eff - 4.0 * r0 * p_terminal
     if disc < 0.0:
         disc = 0.0
-    return (v_eff - math.sqrt(disc)) / (2.0 * r0)
+    return (v_eff - math.sqrt(disc)) * (0.5 / r0)
 
 
 @njit(cache=True, inline="always")

@@ -48,6 +48,25 @@ def cell_voltage(q: np.ndarray, j: float) -> float:
 
 
 @njit(cache=True, inline="always")
+def stack_voltage(q: np.ndarray, i: float) -> float:
+    """Stack voltage (V) at stack current i (A): N :func:`cell_voltage` at j = i / A, with the
+    current scaled by products with reciprocals of the parameters. Those reciprocals do not
+    depend on the current, so the step's chain from the solved current to the voltage, the
+    DC/DC and the battery has no division in it; the value equals the quotient form up to
+    rounding."""
+    inv_area = 1.0 / q[FC_AREA]
+    return float(
+        q[FC_N]
+        * (
+            q[FC_UOC]
+            - q[FC_TAFEL] * math.asinh(i * (inv_area / (2.0 * q[FC_J0])))
+            - i * (inv_area * q[FC_RASR])
+            + q[FC_BCONC] * math.log(1.0 - i * (inv_area / q[FC_JLIM]))
+        )
+    )
+
+
+@njit(cache=True, inline="always")
 def bop_power(q: np.ndarray, i: float) -> float:
     """Balance-of-plant (compressor, pumps) power (W) at stack current i (A)."""
     return float(q[BOP0] + q[BOP1] * i + q[BOP2] * i * i)

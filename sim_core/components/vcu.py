@@ -61,8 +61,10 @@ def fc_power_request(
     p_idle_W: float,
     p_max_W: float,
 ) -> float:
-    """Net fuel-cell power (W) the energy management asks for while the stack runs."""
-    p = p_bus_W / eta_dcdc + soc_gain * (soc_target - soc) * p_max_W
+    """Net fuel-cell power (W) the energy management asks for while the stack runs. (The bus
+    power is scaled by 1 / eta_dcdc, formed apart from it: no division on the way from the
+    motor's power.)"""
+    p = p_bus_W * (1.0 / eta_dcdc) + soc_gain * (soc_target - soc) * p_max_W
     return clip(p, p_idle_W, p_max_W)
 
 

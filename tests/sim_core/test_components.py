@@ -63,6 +63,13 @@ def test_kernel_cell_voltage_matches_parameter_model() -> None:
         assert fuel_cell.cell_voltage(Q, j) == pytest.approx(float(fc.cell_voltage(j)), rel=1e-13)
 
 
+def test_stack_voltage_is_the_cell_voltage_times_the_cells() -> None:
+    fc = PARAMS.fcv_fuel_cell
+    for i in np.linspace(0.0, Q[L.FC_ICAP], 50):
+        per_cell = float(fc.cell_voltage(i / fc.active_area_cm2))
+        assert fuel_cell.stack_voltage(Q, i) == pytest.approx(fc.cell_count * per_cell, rel=1e-13)
+
+
 def test_polarization_curve_shape() -> None:
     j = np.linspace(0.0, 2.79, 500)
     u = np.array([fuel_cell.cell_voltage(Q, x) for x in j])
