@@ -27,13 +27,25 @@ def terminal_current(v_eff: float, r0: float, p_terminal: float) -> float:
     current of maximum power. (The root is scaled by 1 / (2 R0), formed apart from it: no
     division follows the square root.)
     """
+    return terminal_current_k(v_eff, r0, 0.5 / r0, p_terminal)
+
+
+@njit(cache=True, inline="always")
+def terminal_current_k(v_eff: float, r0: float, half_per_r0: float, p_terminal: float) -> float:
+    """:func:`terminal_current` with ``0.5 / r0`` given (formed once per call)."""
     disc = v_eff * v_eff - 4.0 * r0 * p_terminal
     if disc < 0.0:
         disc = 0.0
-    return (v_eff - math.sqrt(disc)) * (0.5 / r0)
+    return (v_eff - math.sqrt(disc)) * half_per_r0
 
 
 @njit(cache=True, inline="always")
 def soc_update(soc: float, i: float, dt: float, capacity_As: float) -> float:
     """SOC after a step of current i (A, + discharge) over dt, coulomb counting."""
-    return soc - i * dt / capacity_As
+    return soc_update_rate(soc, i, dt / capacity_As)
+
+
+@njit(cache=True, inline="always")
+def soc_update_rate(soc: float, i: float, dt_per_capacity: float) -> float:
+    """:func:`soc_update` with ``dt / capacity_As`` given (1/A, formed once per call)."""
+    return soc - i * dt_per_capacity

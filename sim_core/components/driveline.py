@@ -14,7 +14,14 @@ from numba import njit
 @njit(cache=True, inline="always")
 def gear_torque(t_motor: float, w_motor: float, ratio: float, eta: float) -> float:
     """Reducer output torque (N m) for motor torque t_motor at speed w_motor (power-flow aware)."""
-    return t_motor * ratio * (eta if t_motor * w_motor >= 0.0 else 1.0 / eta)
+    return gear_torque_k(t_motor, w_motor, ratio * eta, ratio / eta)
+
+
+@njit(cache=True, inline="always")
+def gear_torque_k(t_motor: float, w_motor: float, ratio_eta: float, ratio_per_eta: float) -> float:
+    """:func:`gear_torque` with the torque factors of both power-flow directions given:
+    ``ratio * eta`` (motor driving) and ``ratio / eta`` (power flowing back)."""
+    return t_motor * (ratio_eta if t_motor * w_motor >= 0.0 else ratio_per_eta)
 
 
 @njit(cache=True, inline="always")

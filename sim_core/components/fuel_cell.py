@@ -10,6 +10,7 @@ Hydrogen by Faraday's law: m_dot = N I M_H2 / (2 F).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -47,21 +48,73 @@ def cell_voltage(q: np.ndarray, j: float) -> float:
     )
 
 
+class StackConstants(NamedTuple):
+    """A stack's polarization-curve and balance-of-plant constants with the quotients by its
+    parameters formed once (:func:`stack_constants`, once per call for the kernel): the
+    current enters the curve through products only."""
+
+    n_cells: float
+    u_oc: float  # V
+    tafel: float  # V
+    asinh_per_amp: float  # 1 / (2 j0 A): the activation term's argument per ampere
+    ohm_per_amp: float  # R_ASR / A, ohm per cell
+    conc_per_amp: float  # 1 / (j_lim A): the concentration term's current share per ampere
+    b_conc: float  # V
+    inv_area: float  # 1 / active area, 1/cm²
+    w2: float  # (2 j0)², (A/cm²)²
+    j_lim: float  # A/cm²
+    r_asr: float  # ohm cm²
+    g2_scale: float  # N / A: dU/dj terms to d²P/dI²
+    g3_scale: float  # N / A²: d²U/dj² terms to d³P/dI³
+    bop1: float  # W/A
+    bop2: float  # W/A²
+    i_cap: float  # A, the top of the rising branch
+
+
+@njit(cache=True, inline="always")
+def stack_constants(q: np.ndarray) -> StackConstants:
+    """:class:`StackConstants` of parameter row ``q``."""
+    area = q[FC_AREA]
+    inv_area = 1.0 / area
+    return StackConstants(
+        q[FC_N],
+        q[FC_UOC],
+        q[FC_TAFEL],
+        inv_area / (2.0 * q[FC_J0]),
+        inv_area * q[FC_RASR],
+        inv_area / q[FC_JLIM],
+        q[FC_BCONC],
+        inv_area,
+        4.0 * q[FC_J0] * q[FC_J0],
+        q[FC_JLIM],
+        q[FC_RASR],
+        q[FC_N] / area,
+        q[FC_N] / (area * area),
+        q[BOP1],
+        q[BOP2],
+        q[FC_ICAP],
+    )
+
+
 @njit(cache=True, inline="always")
 def stack_voltage(q: np.ndarray, i: float) -> float:
     """Stack voltage (V) at stack current i (A): N :func:`cell_voltage` at j = i / A, with the
-    current scaled by products with reciprocals of the parameters. Those reciprocals do not
-    depend on the current, so the step's chain from the solved current to the voltage, the
-    DC/DC and the battery has no division in it; the value equals the quotient form up to
-    rounding."""
-    inv_area = 1.0 / q[FC_AREA]
+    current scaled by products with reciprocals of the parameters (:func:`stack_voltage_c`);
+    the value equals the quotient form up to rounding."""
+    return stack_voltage_c(stack_constants(q), i)
+
+
+@njit(cache=True, inline="always")
+def stack_voltage_c(c: StackConstants, i: float) -> float:
+    """:func:`stack_voltage` from the stack's :class:`StackConstants`: the step's chain from
+    the solved current to the voltage, the DC/DC and the battery has no division in it."""
     return float(
-        q[FC_N]
+        c.n_cells
         * (
-            q[FC_UOC]
-            - q[FC_TAFEL] * math.asinh(i * (inv_area / (2.0 * q[FC_J0])))
-            - i * (inv_area * q[FC_RASR])
-            + q[FC_BCONC] * math.log(1.0 - i * (inv_area / q[FC_JLIM]))
+            c.u_oc
+            - c.tafel * math.asinh(i * c.asinh_per_amp)
+            - i * c.ohm_per_amp
+            + c.b_conc * math.log(1.0 - i * c.conc_per_amp)
         )
     )
 
@@ -123,36 +176,43 @@ def current_from_previous(
     from an exact point. Without a previous point, or when the third-order term exceeds
     WARM_THIRD_ORDER_MAX of the current, :func:`current_for_net_power` solves from scratch.
     """
+    return current_from_previous_c(q, stack_constants(q), p_net, i_prev, p_prev, v_prev)
+
+
+@njit(cache=True, inline="always")
+def current_from_previous_c(
+    q: np.ndarray, c: StackConstants, p_net: float, i_prev: float, p_prev: float, v_prev: float
+) -> float:
+    """:func:`current_from_previous` with the stack's :class:`StackConstants` given (``q`` for
+    the full solve)."""
     if p_net <= 0.0:
         return 0.0
     if i_prev > 0.0 and p_prev > 0.0:
-        area = q[FC_AREA]
-        n_cells = q[FC_N]
-        tafel = q[FC_TAFEL]
-        conc = q[FC_BCONC]
-        j = i_prev / area
-        w2 = 4.0 * q[FC_J0] * q[FC_J0]
+        tafel = c.tafel
+        conc = c.b_conc
+        j = i_prev * c.inv_area
+        w2 = c.w2
         h = j * j + w2
         inv_rh = 1.0 / math.sqrt(h)
         inv_h = inv_rh * inv_rh
-        inv_c = 1.0 / (q[FC_JLIM] - j)
+        inv_c = 1.0 / (c.j_lim - j)
         # dU/dj, d2U/dj2 and d3U/dj3 at i_prev, then g1 = dg/dI
-        du = -tafel * inv_rh - q[FC_RASR] - conc * inv_c
+        du = -tafel * inv_rh - c.r_asr - conc * inv_c
         d2u = tafel * j * inv_h * inv_rh - conc * inv_c * inv_c
         d3u = tafel * (w2 - 2.0 * j * j) * inv_h * inv_h * inv_rh - 2.0 * conc * inv_c**3
-        g1 = v_prev + n_cells * j * du - (q[BOP1] + 2.0 * q[BOP2] * i_prev)
+        g1 = v_prev + c.n_cells * j * du - (c.bop1 + 2.0 * c.bop2 * i_prev)
         if g1 > 0.0:
             inv_g1 = 1.0 / g1
-            g2 = n_cells / area * (2.0 * du + j * d2u) - 2.0 * q[BOP2]
-            g3 = n_cells / (area * area) * (3.0 * d2u + j * d3u)
+            g2 = c.g2_scale * (2.0 * du + j * d2u) - 2.0 * c.bop2
+            g3 = c.g3_scale * (3.0 * d2u + j * d3u)
             a = 0.5 * g2 * inv_g1
-            b = g3 * inv_g1 / 6.0
+            b = g3 * inv_g1 * (1.0 / 6.0)
             e = (p_net - p_prev) * inv_g1
             e3 = e * e * e
             # the size of the third-order term, from both its parts (their difference can
             # vanish while the fourth order does not)
             if (2.0 * a * a + abs(b)) * abs(e3) <= WARM_THIRD_ORDER_MAX * i_prev:
-                return float(min(i_prev + e - a * e * e + (2.0 * a * a - b) * e3, q[FC_ICAP]))
+                return float(min(i_prev + e - a * e * e + (2.0 * a * a - b) * e3, c.i_cap))
     return current_for_net_power(q, p_net)
 
 

@@ -17,7 +17,13 @@ from numba import njit
 @njit(cache=True, inline="always")
 def deflection_rate(u: float, slip_velocity: float, v: float, sigma: float) -> float:
     """du/dt (m/s) of the carcass deflection: slip velocity minus relaxation."""
-    return slip_velocity - abs(v) * u / sigma
+    return deflection_rate_inv(u, slip_velocity, v, 1.0 / sigma)
+
+
+@njit(cache=True, inline="always")
+def deflection_rate_inv(u: float, slip_velocity: float, v: float, inv_sigma: float) -> float:
+    """:func:`deflection_rate` with the reciprocal of the relaxation length (1/m) given."""
+    return slip_velocity - abs(v) * u * inv_sigma
 
 
 @njit(cache=True, inline="always")
@@ -34,14 +40,21 @@ def coulomb_step(vel: float, f_active: float, f_cap: float, mass: float, dt: flo
     rest it holds while |f_active| <= f_cap (static friction), as brakes do. Works for linear
     (N, kg, m/s) and rotational (N m, kg m², rad/s) motion alike.
     """
+    return coulomb_step_rate(vel, f_active, f_cap, dt / mass)
+
+
+@njit(cache=True, inline="always")
+def coulomb_step_rate(vel: float, f_active: float, f_cap: float, dt_per_mass: float) -> float:
+    """:func:`coulomb_step` with the step per mass ``dt / mass`` given (the kernel forms it
+    once per call)."""
     if vel > 0.0:
-        vn = vel + dt * (f_active - f_cap) / mass
+        vn = vel + (f_active - f_cap) * dt_per_mass
         return vn if vn > 0.0 else 0.0
     if vel < 0.0:
-        vn = vel + dt * (f_active + f_cap) / mass
+        vn = vel + (f_active + f_cap) * dt_per_mass
         return vn if vn < 0.0 else 0.0
     if abs(f_active) <= f_cap:
         return 0.0
     if f_active > 0.0:
-        return dt * (f_active - f_cap) / mass
-    return dt * (f_active + f_cap) / mass
+        return (f_active - f_cap) * dt_per_mass
+    return (f_active + f_cap) * dt_per_mass

@@ -29,20 +29,65 @@ from sim_core.components._util import clip
 @njit(cache=True, inline="always")
 def creep_torque(creep_Nm: float, creep_speed_kph: float, v_kph: float, brake: float) -> float:
     """Creep torque (N m) at the motor: full at standstill, 0 at creep speed, off with brake."""
-    no_brake = 1.0 - clip(brake / 0.05, 0.0, 1.0)
-    return creep_Nm * clip(1.0 - v_kph / creep_speed_kph, 0.0, 1.0) * no_brake
+    return creep_torque_k(creep_Nm, 1.0 / creep_speed_kph, v_kph, brake_released(brake))
+
+
+@njit(cache=True, inline="always")
+def brake_released(brake: float) -> float:
+    """How far (0..1) the brake pedal is released for creep: 1 at rest, 0 from 5 % pedal."""
+    return 1.0 - clip(brake / 0.05, 0.0, 1.0)
+
+
+@njit(cache=True, inline="always")
+def pedal_released(throttle: float) -> float:
+    """How far (0..1) the accelerator is released for creep and coast regen: 1 at rest, 0 from
+    2 % pedal."""
+    return 1.0 - clip(throttle / 0.02, 0.0, 1.0)
+
+
+@njit(cache=True, inline="always")
+def creep_torque_k(
+    creep_Nm: float, inv_creep_speed_kph: float, v_kph: float, brake_release: float
+) -> float:
+    """:func:`creep_torque` from the reciprocal of the creep speed and the brake's
+    :func:`brake_released` (both held over a call)."""
+    return creep_Nm * clip(1.0 - v_kph * inv_creep_speed_kph, 0.0, 1.0) * brake_release
 
 
 @njit(cache=True, inline="always")
 def coast_regen_torque(coast_Nm: float, full_kph: float, min_kph: float, v_kph: float) -> float:
     """Coast regeneration torque magnitude (N m) at the motor with the pedal released."""
-    return coast_Nm * clip((v_kph - min_kph) / max(full_kph - min_kph, 0.5), 0.0, 1.0)
+    return coast_regen_torque_k(coast_Nm, min_kph, coast_regen_inv_span(full_kph, min_kph), v_kph)
+
+
+@njit(cache=True, inline="always")
+def coast_regen_inv_span(full_kph: float, min_kph: float) -> float:
+    """Reciprocal (h/km) of the speed span over which coast regen fades in."""
+    return 1.0 / max(full_kph - min_kph, 0.5)
+
+
+@njit(cache=True, inline="always")
+def coast_regen_torque_k(coast_Nm: float, min_kph: float, inv_span: float, v_kph: float) -> float:
+    """:func:`coast_regen_torque` with :func:`coast_regen_inv_span` given."""
+    return coast_Nm * clip((v_kph - min_kph) * inv_span, 0.0, 1.0)
 
 
 @njit(cache=True, inline="always")
 def regen_fade(v_kph: float, min_kph: float) -> float:
     """Share (0..1) of regeneration available at this speed: 0 below min, 1 above twice min."""
-    return clip((v_kph - min_kph) / max(min_kph, 0.5), 0.0, 1.0)
+    return regen_fade_k(v_kph, min_kph, regen_fade_inv_span(min_kph))
+
+
+@njit(cache=True, inline="always")
+def regen_fade_inv_span(min_kph: float) -> float:
+    """Reciprocal (h/km) of the speed span over which regeneration fades in."""
+    return 1.0 / max(min_kph, 0.5)
+
+
+@njit(cache=True, inline="always")
+def regen_fade_k(v_kph: float, min_kph: float, inv_span: float) -> float:
+    """:func:`regen_fade` with :func:`regen_fade_inv_span` given."""
+    return clip((v_kph - min_kph) * inv_span, 0.0, 1.0)
 
 
 @njit(cache=True, inline="always")
