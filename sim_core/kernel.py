@@ -66,7 +66,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numpy as np
 from numba import njit
@@ -107,35 +107,91 @@ def brake_hydraulics(q: np.ndarray, s: np.ndarray, brake: float, k_brake: float)
 
 
 # ---- fuel cell powertrain, part 1: VCU + motor torque ----------------------------------------
+class FcvConstants(NamedTuple):
+    """A fuel cell vehicle's constants for one parameter row and time step, formed once per
+    call (:func:`fcv_constants`): the exact lag factors and RC decays, and the reciprocals that
+    turn the step's quotients by parameters into products."""
+
+    k_motor: float  # motor torque lag factor
+    k_fc: float  # fuel cell power lag factor
+    k_aj: float  # anti-jerk low-pass factor
+    e_rc1: float  # decays of the battery's RC pairs
+    e_rc2: float
+    e_rc3: float
+    inv_tmap_w: float  # 1 / the pedal map's speed range
+    inv_creep_v: float  # 1 / creep speed, h/km
+    inv_coast_span: float  # vcu.coast_regen_inv_span
+    inv_fade_span: float  # vcu.regen_fade_inv_span
+    ratio_per_eta: float  # reducer ratio / efficiency (motor torque -> wheel torque, regen)
+    eta_per_ratio: float  # ... and back
+    inv_wmax: float  # 1 / motor top speed (efficiency map axis)
+    inv_tpk: float  # 1 / motor peak torque (efficiency map axis)
+    inv_prated: float  # 1 / DC/DC rated power (efficiency table axis)
+    half_per_r0: float  # 0.5 / battery R0
+    dt_per_q: float  # dt / battery capacity, 1/A
+    h2_per_amp: float  # hydrogen flow per stack ampere, kg/(s A)
+    stack: fuel_cell.StackConstants
+
+
+@njit(cache=True, inline="always")
+def fcv_constants(q: np.ndarray, dt: float) -> FcvConstants:
+    """:class:`FcvConstants` of parameter row ``q`` at time step ``dt`` (the brake's lag factor
+    is :func:`lag_factor` of its time constant)."""
+    return FcvConstants(
+        lag_factor(dt, q[L.MOT_TAU]),
+        lag_factor(dt, q[L.FC_TAU]),
+        lag_factor(dt, q[L.VCU_AJ_TAU]),
+        math.exp(-dt / q[L.RC_TAU1]),
+        math.exp(-dt / q[L.RC_TAU1 + 1]),
+        math.exp(-dt / q[L.RC_TAU1 + 2]),
+        1.0 / (L.TMAP_W_END * q[L.MOT_WMAX]),
+        1.0 / q[L.VCU_CREEP_V],
+        vcu.coast_regen_inv_span(q[L.VCU_COAST_V], q[L.VCU_REGEN_VMIN]),
+        vcu.regen_fade_inv_span(q[L.VCU_REGEN_VMIN]),
+        q[L.RATIO] / q[L.ETA_RED],
+        q[L.ETA_RED] / q[L.RATIO],
+        1.0 / q[L.MOT_WMAX],
+        1.0 / q[L.MOT_TPK],
+        1.0 / q[L.DC_PRATED],
+        0.5 / q[L.BAT_R0],
+        dt / q[L.BAT_Q],
+        fuel_cell.hydrogen_flow(q[L.FC_N], 1.0),
+        fuel_cell.stack_constants(q),
+    )
+
+
 @njit(cache=True, inline="always")
 def fcv_powertrain_torque(
-    q: np.ndarray, s: np.ndarray, throttle: float, brake: float, tb_demand: float, dt: float,
-    k_motor: float, k_aj: float,
+    q: np.ndarray, s: np.ndarray, throttle: float, pedal_release: float, brake_release: float,
+    tb_demand: float, dt: float, c: FcvConstants,
 ) -> tuple[float, float]:  # fmt: skip
     """VCU and motor for one step: returns (motor torque N m, friction brake torque N m).
 
-    Reads the start-of-step speeds from the state row; writes the VCU and motor signals.
+    ``pedal_release`` and ``brake_release`` are :func:`vcu.pedal_released` of the throttle and
+    :func:`vcu.brake_released` of the brake pedal (held over a call). Reads the start-of-step
+    speeds from the state row; writes the VCU and motor signals.
     """
     v = s[L.V]
     wm = s[L.WM]
     ww = s[L.WW]
     ratio = q[L.RATIO]
-    eta_r = q[L.ETA_RED]
     w_max = q[L.MOT_WMAX]
     v_kph = abs(v) * 3.6
     w_abs = abs(wm)
     w_safe = max(w_abs, 1.0)
+    inv_w = 1.0 / w_safe
     flags = 0.0
 
     # torque request: pedal map (eq. 5), limiter, creep / coast regen, brake regen
-    t_ped, t_env = motor.torque_map(q, w_abs / (L.TMAP_W_END * w_max), throttle)
+    t_ped, t_env = motor.torque_map(q, w_abs * c.inv_tmap_w, throttle)
     t_ped *= clip((q[L.VCU_VMAX] - v_kph) / 2.0, 0.0, 1.0)  # top-speed limiter
-    no_pedal = 1.0 - clip(throttle / 0.02, 0.0, 1.0)
-    creep = vcu.creep_torque(q[L.VCU_CREEP_T], q[L.VCU_CREEP_V], v_kph, brake)
-    coast = vcu.coast_regen_torque(q[L.VCU_COAST_T], q[L.VCU_COAST_V], q[L.VCU_REGEN_VMIN], v_kph)
-    regen_env = min(q[L.MOT_RG_T], q[L.MOT_RG_P] / w_safe) if w_abs < w_max else 0.0
-    regen_wheel_cap = regen_env * ratio / eta_r * vcu.regen_fade(v_kph, q[L.VCU_REGEN_VMIN])
-    regen_brake_req = min(tb_demand, regen_wheel_cap) * eta_r / ratio  # at the motor
+    no_pedal = pedal_release
+    creep = vcu.creep_torque_k(q[L.VCU_CREEP_T], c.inv_creep_v, v_kph, brake_release)
+    coast = vcu.coast_regen_torque_k(q[L.VCU_COAST_T], q[L.VCU_REGEN_VMIN], c.inv_coast_span, v_kph)
+    regen_env = min(q[L.MOT_RG_T], q[L.MOT_RG_P] * inv_w) if w_abs < w_max else 0.0
+    regen_fade = vcu.regen_fade_k(v_kph, q[L.VCU_REGEN_VMIN], c.inv_fade_span)
+    regen_wheel_cap = regen_env * c.ratio_per_eta * regen_fade
+    regen_brake_req = min(tb_demand, regen_wheel_cap) * c.eta_per_ratio  # at the motor
     coast_req = no_pedal * coast
     t_req = t_ped + no_pedal * creep - coast_req - regen_brake_req
 
@@ -144,15 +200,16 @@ def fcv_powertrain_torque(
     v_bat = s[L.BAT_V]
     # (quotients by numbers known before the step's chain from the last step's battery and
     # DC/DC state reaches them are taken as products with their reciprocals: the divisions then
-    # run beside the chain, not in it; the results differ from the quotients by rounding only)
+    # run beside the chain, not in it, and quotients by parameters are formed once per call;
+    # the results differ from the quotients by rounding only)
     p_dis = min(q[L.BAT_PDIS], q[L.BAT_IMAX] * v_bat) * clip((soc - q[L.SOC_MIN]) * 20.0, 0.0, 1.0)
     p_chg = min(q[L.BAT_PCHG], q[L.BAT_IMAX] * v_bat) * clip((q[L.SOC_MAX] - soc) * 20.0, 0.0, 1.0)
     p_dc_now = s[L.DC_P2]
     eta_m_now = s[L.ETA_M]
     p_elec_max = max(p_dc_now + p_dis - q[L.AUX], 0.0)
     p_regen_max = max(p_chg - p_dc_now + q[L.AUX], 0.0)
-    t_hi = min(t_env, p_elec_max * (eta_m_now / w_safe))
-    t_lo = -min(regen_env, p_regen_max * (1.0 / (eta_m_now * w_safe)))
+    t_hi = min(t_env, p_elec_max * (eta_m_now * inv_w))
+    t_lo = -min(regen_env, p_regen_max * (inv_w / eta_m_now))
     if t_hi < t_env and t_req > t_hi:
         flags += FLAG_POWER_LIMIT
     if -t_lo < regen_env and t_req < t_lo:
@@ -160,16 +217,16 @@ def fcv_powertrain_torque(
 
     # anti-jerk: rate limit, low-pass, active damping of the shaft twist rate
     t_rl = vcu.rate_limit(s[L.TQ_RL], clip(t_req, t_lo, t_hi), q[L.VCU_RATE] * dt)
-    t_aj = s[L.TQ_AJ] + (t_rl - s[L.TQ_AJ]) * k_aj
+    t_aj = s[L.TQ_AJ] + (t_rl - s[L.TQ_AJ]) * c.k_aj
     t_tgt = clip(t_aj - q[L.VCU_AD_K] * (wm - ratio * ww), t_lo, t_hi)
 
     # motor torque lag (eq. 6)
-    t_m = motor.torque_lag(s[L.TQ_M], t_tgt, k_motor)
+    t_m = motor.torque_lag(s[L.TQ_M], t_tgt, c.k_motor)
 
     # friction brakes: the demand minus the brake regen actually delivered
     regen_total_req = coast_req + regen_brake_req
     share = regen_brake_req / regen_total_req if regen_total_req > 1e-9 else 0.0
-    regen_brake_wheel = min(max(-t_m, 0.0) * share, regen_brake_req) * ratio / eta_r
+    regen_brake_wheel = min(max(-t_m, 0.0) * share, regen_brake_req) * c.ratio_per_eta
     tb_fric = max(tb_demand - regen_brake_wheel, 0.0)
 
     s[L.TQ_REQ] = t_req
@@ -185,40 +242,93 @@ def fcv_powertrain_torque(
 
 
 # ---- shared chassis --------------------------------------------------------------------------
+class ChassisConstants(NamedTuple):
+    """The chassis step's constants for one parameter row, time step and grade (all held over
+    a call, so :func:`chassis_constants` forms them once per call): every quotient by a
+    parameter or by the time step becomes a product, and the divider, the step's slowest unit,
+    is left to the quotients of the state."""
+
+    inv_dt: float  # 1 / dt
+    inv_ratio: float  # 1 / reducer ratio
+    ratio_eta: float  # reducer torque factor, power flowing to the wheels: ratio * eta
+    ratio_per_eta: float  # ... flowing back: ratio / eta
+    inv_sigma: float  # 1 / tyre relaxation length
+    k_t_per_load: float  # tyre carcass stiffness per driven-axle load: C_x / sigma
+    u_lim: float  # carcass deflection limit 2 f_max / k_t = 2 mu sigma / C_x
+    inv_radius: float  # 1 / wheel radius
+    dt_per_jw: float  # dt / driven wheels' inertia
+    jw_per_dt: float  # driven wheels' inertia / dt
+    dt_per_meq: float  # dt / equivalent mass
+    meq_per_dt: float  # equivalent mass / dt
+    dt_per_jin: float  # dt / inertia at the reducer input (a conventional car's varies)
+    n_total: float  # total axle load on the grade, N
+    n_front_static: float  # static front axle load on the grade, N
+    transfer: float  # load transfer per acceleration mass * h_cg / wheelbase, kg
+    g_sin: float  # g sin(grade), m/s²
+    f_grade: float  # grade force mass * g sin(grade), N
+    inv_ms: float  # 1 / sprung mass
+    inv_iy: float  # 1 / pitch inertia
+
+
+@njit(cache=True, inline="always")
+def chassis_constants(q: np.ndarray, dt: float, sin_g: float, cos_g: float) -> ChassisConstants:
+    """:class:`ChassisConstants` of parameter row ``q`` at time step ``dt`` on a grade of this
+    sine and cosine."""
+    mass = q[L.M]
+    sigma = q[L.SIGMA]
+    n_total = mass * L.G * cos_g
+    return ChassisConstants(
+        1.0 / dt,
+        1.0 / q[L.RATIO],
+        q[L.RATIO] * q[L.ETA_RED],
+        q[L.RATIO] / q[L.ETA_RED],
+        1.0 / sigma,
+        q[L.CX_LOAD] / sigma,
+        2.0 * q[L.MU] * sigma / q[L.CX_LOAD],
+        1.0 / q[L.R_W],
+        dt / q[L.J_W],
+        q[L.J_W] / dt,
+        dt / q[L.M_EQ],
+        q[L.M_EQ] / dt,
+        dt / q[L.J_IN],
+        n_total,
+        n_total * q[L.B_CG] / q[L.L_WB],
+        mass * q[L.H_CG] / q[L.L_WB],
+        L.G * sin_g,
+        mass * L.G * sin_g,
+        1.0 / q[L.MS],
+        1.0 / q[L.IY],
+    )
+
+
 @njit(cache=True, inline="always")
 def chassis_step(
-    q: np.ndarray, s: np.ndarray, t_m: float, tb_fric: float, sin_g: float, cos_g: float,
+    q: np.ndarray, s: np.ndarray, t_m: float, tb_fric: float, c: ChassisConstants,
     wind: float, zf_road: float, zr_road: float, dt: float,
 ) -> tuple[float, float]:  # fmt: skip
     """Reducer, half-shafts, wheels, tyres, brakes, body and pitch for one step.
 
     Inputs: motor torque at the reducer input and the friction brake torque at the wheels (both
-    axles, split by the brake bias); the road grade as its sine and cosine (the grade is held
-    over a call, so they are computed once per call). Returns (mid-step motor speed rad/s,
-    motor mechanical power W) for the powertrain's energy bookkeeping.
+    axles, split by the brake bias); the per-call constants ``c`` (:func:`chassis_constants`,
+    with the road grade held over the call). Returns (mid-step motor speed rad/s, motor
+    mechanical power W) for the powertrain's energy bookkeeping.
     """
-    return chassis_step_inertia(
-        q, s, t_m, tb_fric, sin_g, cos_g, wind, zf_road, zr_road, dt, q[L.J_IN]
-    )
+    return chassis_step_inertia(q, s, t_m, tb_fric, c, wind, zf_road, zr_road, dt, c.dt_per_jin)
 
 
 @njit(cache=True, inline="always")
 def chassis_step_inertia(
-    q: np.ndarray, s: np.ndarray, t_m: float, tb_fric: float, sin_g: float, cos_g: float,
-    wind: float, zf_road: float, zr_road: float, dt: float, j_in: float,
+    q: np.ndarray, s: np.ndarray, t_m: float, tb_fric: float, c: ChassisConstants,
+    wind: float, zf_road: float, zr_road: float, dt: float, dt_per_jin: float,
 ) -> tuple[float, float]:  # fmt: skip
-    """:func:`chassis_step` with the inertia at the reducer output given for this step (the
-    conventional powertrain adds its turbine and, locked up, its engine through the gear)."""
+    """:func:`chassis_step` with the time step per inertia at the reducer input given for this
+    step (the conventional powertrain adds its turbine and, locked up, its engine through the
+    gear)."""
     v = s[L.V]
     wm = s[L.WM]
     ww = s[L.WW]
     acc = s[L.ACC]
-    ratio = q[L.RATIO]
-    eta_r = q[L.ETA_RED]
     radius = q[L.R_W]
-    mass = q[L.M]
-    m_eq = q[L.M_EQ]
-    sigma = q[L.SIGMA]
     driven_rear = q[L.DRIVEN_REAR] > 0.5
 
     front = q[L.BR_FRONT]
@@ -226,25 +336,25 @@ def chassis_step_inertia(
     tb_undriven = tb_fric - tb_driven
 
     # axle loads, tyre force from the carcass deflection
-    n_total = mass * L.G * cos_g
-    n_front = body.front_axle_load_sc(mass, acc, sin_g, cos_g, q[L.L_WB], q[L.B_CG], q[L.H_CG])
+    n_total = c.n_total
+    n_front = body.front_axle_load_k(n_total, c.n_front_static, c.transfer, acc, c.g_sin)
     n_d = (n_total - n_front) if driven_rear else n_front
-    k_t = q[L.CX_LOAD] * n_d / sigma
+    k_t = c.k_t_per_load * n_d
     u = s[L.U_T]
-    u_dot = tyre.deflection_rate(u, ww * radius - v, v, sigma)
+    u_dot = tyre.deflection_rate_inv(u, ww * radius - v, v, c.inv_sigma)
     f_max = q[L.MU] * n_d
     f_t = tyre.force(u, u_dot, k_t, q[L.C_T], f_max)
     if abs(f_t) > 0.95 * f_max:
         s[L.FLAGS] += FLAG_TYRE_SATURATED
 
     # driveline velocities
-    w_in = wm / ratio
+    w_in = wm * c.inv_ratio
     t_s = driveline.shaft_torque(q[L.K_S], q[L.C_S], s[L.TH_S], w_in, ww)
-    t_gear = driveline.gear_torque(t_m, wm, ratio, eta_r)
-    w_in_new = w_in + dt * (t_gear - t_s) / j_in
+    t_gear = driveline.gear_torque_k(t_m, wm, c.ratio_eta, c.ratio_per_eta)
+    w_in_new = w_in + (t_gear - t_s) * dt_per_jin
     t_wheel = t_s - f_t * radius
-    ww_new = tyre.coulomb_step(ww, t_wheel, tb_driven, q[L.J_W], dt)
-    tb_driven_used = t_wheel - q[L.J_W] * (ww_new - ww) / dt
+    ww_new = tyre.coulomb_step_rate(ww, t_wheel, tb_driven, c.dt_per_jw)
+    tb_driven_used = t_wheel - (ww_new - ww) * c.jw_per_dt
 
     # vehicle longitudinal
     if q[L.RL_ON] > 0.5:
@@ -255,22 +365,21 @@ def chassis_step_inertia(
         f_aero = body.aero_force(q[L.HALF_RHO_CDA], v + wind)
         f_visc = 0.0
         f_rr_cap = q[L.F_RR] * n_total
-    f_grade = mass * L.G * sin_g
-    f_brake_cap = tb_undriven / radius
+    f_grade = c.f_grade
+    f_brake_cap = tb_undriven * c.inv_radius
     f_active = f_t - f_aero - f_visc - f_grade
     f_cap = f_rr_cap + f_brake_cap
-    v_new = tyre.coulomb_step(v, f_active, f_cap, m_eq, dt)
-    f_res_used = f_active - m_eq * (v_new - v) / dt  # Coulomb force actually applied
-    acc_new = (v_new - v) / dt
+    v_new = tyre.coulomb_step_rate(v, f_active, f_cap, c.dt_per_meq)
+    f_res_used = f_active - (v_new - v) * c.meq_per_dt  # Coulomb force actually applied
+    acc_new = (v_new - v) * c.inv_dt
 
     # deflections with the new velocities
     th_s_new = s[L.TH_S] + dt * (w_in_new - ww_new)
-    u_new = u + dt * tyre.deflection_rate(u, ww_new * radius - v_new, v_new, sigma)
-    u_lim = 2.0 * f_max / k_t
-    u_new = clip(u_new, -u_lim, u_lim)
+    u_new = u + dt * tyre.deflection_rate_inv(u, ww_new * radius - v_new, v_new, c.inv_sigma)
+    u_new = clip(u_new, -c.u_lim, c.u_lim)
 
     # mechanical energy terms with mid-step velocities
-    wm_new = w_in_new * ratio
+    wm_new = w_in_new * q[L.RATIO]
     wm_mid = 0.5 * (wm + wm_new)
     w_in_mid = 0.5 * (w_in + w_in_new)
     ww_mid = 0.5 * (ww + ww_new)
@@ -288,9 +397,9 @@ def chassis_step_inertia(
     # sprung mass heave + pitch (semi-implicit Euler)
     anti = q[L.ANTI_SQUAT] if acc_new >= 0.0 else q[L.ANTI_DIVE]
     m_pitch = q[L.MS] * acc_new * q[L.H_CG] * (1.0 - anti)
-    zdd, thdd = body.pitch_accelerations(
+    zdd, thdd = body.pitch_accelerations_inv(
         s[L.Z], s[L.ZD], s[L.PITCH], s[L.PITCHD], m_pitch,
-        q[L.MS], q[L.IY], q[L.KF], q[L.KR], q[L.CF], q[L.CR], q[L.A_CG], q[L.B_CG],
+        c.inv_ms, c.inv_iy, q[L.KF], q[L.KR], q[L.CF], q[L.CR], q[L.A_CG], q[L.B_CG],
         zf_road, zr_road,
     )  # fmt: skip
     s[L.ZD] += dt * zdd
@@ -300,7 +409,7 @@ def chassis_step_inertia(
 
     s[L.TIME] += dt
     s[L.DIST] += v_mid * dt
-    s[L.JERK] = (acc_new - acc) / dt
+    s[L.JERK] = (acc_new - acc) * c.inv_dt
     s[L.ACC] = acc_new
     s[L.V] = v_new
     s[L.WM] = wm_new
@@ -309,7 +418,7 @@ def chassis_step_inertia(
     s[L.T_S] = t_s
     s[L.U_T] = u_new
     s[L.F_T] = f_t
-    s[L.SLIP] = u_new / sigma
+    s[L.SLIP] = u_new * c.inv_sigma
     s[L.N_D] = n_d
     s[L.TB] = tb_fric
     return wm_mid, p_mech
@@ -318,15 +427,12 @@ def chassis_step_inertia(
 # ---- fuel cell powertrain, part 2: electrical energy -----------------------------------------
 @njit(cache=True, inline="always")
 def fcv_powertrain_energy(
-    q: np.ndarray, s: np.ndarray, wm_mid: float, p_mech: float, dt: float, k_fc: float,
-    e_rc1: float, e_rc2: float, e_rc3: float,
-) -> None:  # fmt: skip
+    q: np.ndarray, s: np.ndarray, wm_mid: float, p_mech: float, dt: float, c: FcvConstants
+) -> None:
     """Motor electrical power, energy management, fuel cell, DC/DC and battery for one step."""
     t_m = s[L.TQ_M]
     soc = s[L.SOC]
-    eta_m = bilerp(
-        q, L.EFF0, L.N_EFF_W, L.N_EFF_T, abs(wm_mid) / q[L.MOT_WMAX], abs(t_m) / q[L.MOT_TPK]
-    )
+    eta_m = bilerp(q, L.EFF0, L.N_EFF_W, L.N_EFF_T, abs(wm_mid) * c.inv_wmax, abs(t_m) * c.inv_tpk)
     p_me = motor.electrical_power(p_mech, eta_m)
     s[L.E_MOT] += (p_me - p_mech) * dt
 
@@ -343,7 +449,7 @@ def fcv_powertrain_energy(
     s[L.FC_ON] = 1.0 if running else 0.0
     if running:
         p_net = fuel_cell.power_response(
-            s[L.FC_PNET], p_req, k_fc, q[L.FC_UP] * dt, q[L.FC_DOWN] * dt
+            s[L.FC_PNET], p_req, c.k_fc, q[L.FC_UP] * dt, q[L.FC_DOWN] * dt
         )
     else:  # stopping: output falls at the fall rate, then the stack and its BoP are off
         p_net = max(s[L.FC_PNET] - q[L.FC_DOWN] * dt, 0.0)
@@ -351,8 +457,8 @@ def fcv_powertrain_energy(
     # step along the polarization curve, 1e-10 of the current; the full solve when the stack
     # starts): the power booked below is exact at the current found, so the energy balance
     # closes as before
-    i_fc = fuel_cell.current_from_previous(q, p_net, s[L.FC_I], s[L.FC_PNET], s[L.FC_V])
-    v_fc = fuel_cell.stack_voltage(q, i_fc)
+    i_fc = fuel_cell.current_from_previous_c(q, c.stack, p_net, s[L.FC_I], s[L.FC_PNET], s[L.FC_V])
+    v_fc = fuel_cell.stack_voltage_c(c.stack, i_fc)
     p_stack = v_fc * i_fc
     p_bop = fuel_cell.bop_power(q, i_fc) if i_fc > 0.0 else 0.0
     p_net = p_stack - p_bop  # exact net power at the solved current
@@ -363,7 +469,7 @@ def fcv_powertrain_energy(
 
     # DC/DC, current type (eq. 7)
     p1 = max(p_net, 0.0)
-    eta_dc = lerp_table(q, L.DCDC0, L.N_DCDC, p1 * (1.0 / q[L.DC_PRATED]))  # (see the VCU)
+    eta_dc = lerp_table(q, L.DCDC0, L.N_DCDC, p1 * c.inv_prated)  # (see the VCU)
     if p1 > 0.0:
         s[L.DC_EFF] = eta_dc  # the last efficiency under load feeds the next request
     i1 = p1 / v_fc if v_fc > 0.0 else 0.0
@@ -374,19 +480,19 @@ def fcv_powertrain_energy(
     p_b = p_me + q[L.AUX] - p2
     ocv = lerp_table(q, L.OCV0, L.N_OCV, soc) * q[L.BAT_NS]
     v_eff = ocv - s[L.VRC1] - s[L.VRC1 + 1] - s[L.VRC1 + 2]
-    i_b = battery.terminal_current(v_eff, q[L.BAT_R0], p_b)
+    i_b = battery.terminal_current_k(v_eff, q[L.BAT_R0], c.half_per_r0, p_b)
     v_t = v_eff - i_b * q[L.BAT_R0]
     s[L.E_BCHEM] += ocv * i_b * dt
     s[L.E_BLOSS] += (ocv - v_t) * i_b * dt
     s[L.E_AUX] += q[L.AUX] * dt
     n_rc = int(q[L.BAT_NRC])
     if n_rc > 0:
-        s[L.VRC1] = battery.rc_update(s[L.VRC1], i_b, q[L.RC_R1], e_rc1)
+        s[L.VRC1] = battery.rc_update(s[L.VRC1], i_b, q[L.RC_R1], c.e_rc1)
     if n_rc > 1:
-        s[L.VRC1 + 1] = battery.rc_update(s[L.VRC1 + 1], i_b, q[L.RC_R1 + 1], e_rc2)
+        s[L.VRC1 + 1] = battery.rc_update(s[L.VRC1 + 1], i_b, q[L.RC_R1 + 1], c.e_rc2)
     if n_rc > 2:
-        s[L.VRC1 + 2] = battery.rc_update(s[L.VRC1 + 2], i_b, q[L.RC_R1 + 2], e_rc3)
-    s[L.SOC] = battery.soc_update(soc, i_b, dt, q[L.BAT_Q])
+        s[L.VRC1 + 2] = battery.rc_update(s[L.VRC1 + 2], i_b, q[L.RC_R1 + 2], c.e_rc3)
+    s[L.SOC] = battery.soc_update_rate(soc, i_b, c.dt_per_q)
 
     s[L.P_ME] = p_me
     s[L.ETA_M] = eta_m
@@ -396,7 +502,7 @@ def fcv_powertrain_energy(
     s[L.FC_V] = v_fc
     s[L.FC_PST] = p_stack
     s[L.BOP] = p_bop
-    s[L.H2_FLOW] = fuel_cell.hydrogen_flow(q[L.FC_N], i_fc)
+    s[L.H2_FLOW] = i_fc * c.h2_per_amp
     s[L.H2_MASS] += s[L.H2_FLOW] * dt
     s[L.DC_I1] = i1
     s[L.DC_I2] = dcdc.output_current(v_fc, i1, eta_dc, v_t)
@@ -737,46 +843,33 @@ def _njit_loop_fma(fn: _F) -> Dispatcher[_F]:
     return compiled
 
 
-@njit(cache=True, inline="always")
-def fcv_call_factors(q: np.ndarray, dt: float) -> tuple[float, float, float, float, float, float]:
-    """Per-call constants of a fuel cell vehicle for this dt: the exact first-order lag factors
-    of the motor, the fuel cell and the anti-jerk filter and the decays of the battery's three
-    RC pairs (the brake's lag factor is :func:`lag_factor` of its time constant)."""
-    return (
-        lag_factor(dt, q[L.MOT_TAU]),
-        lag_factor(dt, q[L.FC_TAU]),
-        lag_factor(dt, q[L.VCU_AJ_TAU]),
-        math.exp(-dt / q[L.RC_TAU1]),
-        math.exp(-dt / q[L.RC_TAU1 + 1]),
-        math.exp(-dt / q[L.RC_TAU1 + 2]),
-    )
-
-
 @_njit_loop_fma
 def advance_fcv(
     q: np.ndarray, s: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int,
-    k_brake: float, factors: tuple[float, float, float, float, float, float], sin_g: float,
-    cos_g: float,
+    k_brake: float, c: FcvConstants, cc: ChassisConstants,
 ) -> None:  # fmt: skip
     """Advance one fuel cell vehicle (parameter row ``q``, state row ``s``, its pedals and
     environment rows) by n_steps steps of dt s, with the per-call constants :func:`advance`
-    computed: the brake's lag factor, :func:`fcv_call_factors`, the grade's sine and cosine."""
+    formed: the brake's lag factor, :func:`fcv_constants` and :func:`chassis_constants`."""
     throttle = pedals[0]
     brake = pedals[1]
-    k_motor, k_fc, k_aj, e_rc1, e_rc2, e_rc3 = factors
+    pedal_release = vcu.pedal_released(throttle)  # the pedals are held over the call
+    brake_release = vcu.brake_released(brake)
     for _ in range(n_steps):
         tb_demand = brake_hydraulics(q, s, brake, k_brake)
-        t_m, tb_fric = fcv_powertrain_torque(q, s, throttle, brake, tb_demand, dt, k_motor, k_aj)
-        wm_mid, p_mech = chassis_step(
-            q, s, t_m, tb_fric, sin_g, cos_g, env[L.WIND], env[L.ZROAD_F], env[L.ZROAD_R], dt
+        t_m, tb_fric = fcv_powertrain_torque(
+            q, s, throttle, pedal_release, brake_release, tb_demand, dt, c
         )
-        fcv_powertrain_energy(q, s, wm_mid, p_mech, dt, k_fc, e_rc1, e_rc2, e_rc3)
+        wm_mid, p_mech = chassis_step(
+            q, s, t_m, tb_fric, cc, env[L.WIND], env[L.ZROAD_F], env[L.ZROAD_R], dt
+        )
+        fcv_powertrain_energy(q, s, wm_mid, p_mech, dt, c)
 
 
 @_njit_loop
 def advance_conventional(
     q: np.ndarray, s: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int,
-    k_brake: float, k_turbo: float, sin_g: float, cos_g: float,
+    k_brake: float, k_turbo: float, cc: ChassisConstants,
 ) -> None:  # fmt: skip
     """Advance one conventional vehicle like :func:`advance_fcv`; ``k_turbo`` is the turbo's
     lag factor."""
@@ -788,15 +881,30 @@ def advance_conventional(
         t_m, tb_fric = conventional_powertrain_torque(
             q, s, throttle, brake, tb_demand, dt, k_turbo, throttle_prog
         )
-        j_in = conventional_output_inertia(q, s)
+        dt_per_jin = dt / conventional_output_inertia(q, s)
         wo0 = s[L.WM]
         wt0 = s[L.WT]
         we0 = s[L.WE]
         chassis_step_inertia(
-            q, s, t_m, tb_fric, sin_g, cos_g, env[L.WIND], env[L.ZROAD_F], env[L.ZROAD_R], dt,
-            j_in,
-        )  # fmt: skip
+            q, s, t_m, tb_fric, cc, env[L.WIND], env[L.ZROAD_F], env[L.ZROAD_R], dt, dt_per_jin
+        )
         conventional_powertrain_finish(q, s, wo0, wt0, we0, dt)
+
+
+@njit(cache=True, inline="always")
+def _same_grade_until(env: np.ndarray, start: int, stop: int) -> int:
+    """The end of the run of vehicles from ``start`` (before ``stop``) on the grade of
+    vehicle ``start``."""
+    grade = env[start, L.GRADE]
+    end = start + 1
+    while end < stop and env[end, L.GRADE] == grade:
+        end += 1
+    return end
+
+
+@njit(cache=True, inline="always")
+def _chassis_on_grade(q: np.ndarray, dt: float, grade: float) -> ChassisConstants:
+    return chassis_constants(q, dt, math.sin(grade), math.cos(grade))
 
 
 @_njit_loop
@@ -806,39 +914,38 @@ def advance(
     """Advance every vehicle of ``x`` (n, N_STATE) in place by n_steps steps of dt s; each row
     runs its own powertrain (fuel cell or conventional, by its parameter row).
 
-    The per-call constants (exact lag factors for dt, the grade's sine and cosine: pedals and
-    road are held over the call) are computed once per parameter row and per grade: once for
-    the whole batch when every vehicle shares one row and one grade.
+    The per-call constants (exact lag factors for dt, reciprocals of parameters, the grade's
+    sine and cosine: pedals and road are held over the call) are formed once per parameter row
+    and per run of vehicles on one grade: once for the whole batch when every vehicle shares
+    one row and one grade.
     """
+    n = x.shape[0]
     shared = p.shape[0] == 1
-    last_row = -1
-    k_brake = 0.0
-    k_turbo = 0.0
-    factors = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    grade = math.nan
-    sin_g = 0.0
-    cos_g = 1.0
-    for iv in range(x.shape[0]):
-        row = 0 if shared else iv
-        q = p[row]
-        conventional = q[L.PT_CONV] > 0.5
-        if row != last_row:
-            last_row = row
-            k_brake = lag_factor(dt, q[L.BR_TAU])
-            if conventional:
-                k_turbo = lag_factor(dt, q[L.E_TAU_T])
-            else:
-                factors = fcv_call_factors(q, dt)
-        if env[iv, L.GRADE] != grade:
-            grade = env[iv, L.GRADE]
-            sin_g = math.sin(grade)
-            cos_g = math.cos(grade)
-        if conventional:
-            advance_conventional(
-                q, x[iv], pedals[iv], env[iv], dt, n_steps, k_brake, k_turbo, sin_g, cos_g
-            )
+    iv = 0
+    while iv < n:
+        q = p[0] if shared else p[iv]
+        end = n if shared else iv + 1  # the vehicles on this parameter row
+        k_brake = lag_factor(dt, q[L.BR_TAU])
+        jv = iv
+        if q[L.PT_CONV] > 0.5:
+            k_turbo = lag_factor(dt, q[L.E_TAU_T])
+            while jv < end:
+                stop = _same_grade_until(env, jv, end)
+                cc = _chassis_on_grade(q, dt, env[jv, L.GRADE])
+                for k in range(jv, stop):
+                    advance_conventional(
+                        q, x[k], pedals[k], env[k], dt, n_steps, k_brake, k_turbo, cc
+                    )
+                jv = stop
         else:
-            advance_fcv(q, x[iv], pedals[iv], env[iv], dt, n_steps, k_brake, factors, sin_g, cos_g)
+            c = fcv_constants(q, dt)
+            while jv < end:
+                stop = _same_grade_until(env, jv, end)
+                cc = _chassis_on_grade(q, dt, env[jv, L.GRADE])
+                for k in range(jv, stop):
+                    advance_fcv(q, x[k], pedals[k], env[k], dt, n_steps, k_brake, c, cc)
+                jv = stop
+        iv = end
 
 
 @_njit_loop_fma
@@ -857,12 +964,11 @@ def advance_chassis(
         q = p[0] if shared else p[iv]
         s = x[iv]
         s[L.TQ_M] = motor_torque[iv]
-        sin_g = math.sin(env[iv, L.GRADE])
-        cos_g = math.cos(env[iv, L.GRADE])
+        cc = _chassis_on_grade(q, dt, env[iv, L.GRADE])
         for _ in range(n_steps):
             s[L.FLAGS] = 0.0
             chassis_step(
-                q, s, motor_torque[iv], brake_torque[iv], sin_g, cos_g, env[iv, L.WIND],
+                q, s, motor_torque[iv], brake_torque[iv], cc, env[iv, L.WIND],
                 env[iv, L.ZROAD_F], env[iv, L.ZROAD_R], dt,
             )  # fmt: skip
 

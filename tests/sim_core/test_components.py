@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,6 +18,75 @@ from sim_core.params import load_vehicle
 
 PARAMS = load_vehicle("fcv_midsize")
 Q = compile_params(PARAMS)
+
+
+# ---- per-call constants of the kernel ---------------------------------------------------------
+def _assert_fields(constants: Any, expected: dict[str, float], nested: str = "") -> None:
+    assert set(expected) | ({nested} - {""}) == set(constants._fields)
+    for name, want in expected.items():
+        assert getattr(constants, name) == pytest.approx(want, rel=1e-14), name
+
+
+def test_chassis_constants_are_the_quotients_they_replace() -> None:
+    from sim_core.kernel import chassis_constants
+
+    dt, grade = 1e-3, 0.05
+    mass, n_total = Q[L.M], Q[L.M] * L.G * math.cos(grade)
+    n_d = 0.6 * n_total  # any driven-axle load: the deflection limit does not depend on it
+    k_t, f_max = Q[L.CX_LOAD] * n_d / Q[L.SIGMA], Q[L.MU] * n_d
+    expected = {
+        "inv_dt": 1 / dt, "inv_ratio": 1 / Q[L.RATIO], "ratio_eta": Q[L.RATIO] * Q[L.ETA_RED],
+        "ratio_per_eta": Q[L.RATIO] / Q[L.ETA_RED], "inv_sigma": 1 / Q[L.SIGMA],
+        "k_t_per_load": k_t / n_d, "u_lim": 2 * f_max / k_t, "inv_radius": 1 / Q[L.R_W],
+        "dt_per_jw": dt / Q[L.J_W], "jw_per_dt": Q[L.J_W] / dt, "dt_per_meq": dt / Q[L.M_EQ],
+        "meq_per_dt": Q[L.M_EQ] / dt, "dt_per_jin": dt / Q[L.J_IN], "n_total": n_total,
+        "n_front_static": n_total * Q[L.B_CG] / Q[L.L_WB],
+        "transfer": mass * Q[L.H_CG] / Q[L.L_WB], "g_sin": L.G * math.sin(grade),
+        "f_grade": mass * L.G * math.sin(grade), "inv_ms": 1 / Q[L.MS], "inv_iy": 1 / Q[L.IY],
+    }  # fmt: skip
+    _assert_fields(chassis_constants(Q, dt, math.sin(grade), math.cos(grade)), expected)
+
+
+def test_fcv_constants_are_the_quotients_they_replace() -> None:
+    from sim_core.kernel import fcv_constants
+
+    dt = 2e-3
+    c = fcv_constants(Q, dt)
+    coast_span = max(Q[L.VCU_COAST_V] - Q[L.VCU_REGEN_VMIN], 0.5)
+    _assert_fields(
+        c,
+        {
+            "k_motor": lag_factor(dt, Q[L.MOT_TAU]), "k_fc": lag_factor(dt, Q[L.FC_TAU]),
+            "k_aj": lag_factor(dt, Q[L.VCU_AJ_TAU]), "e_rc1": math.exp(-dt / Q[L.RC_TAU1]),
+            "e_rc2": math.exp(-dt / Q[L.RC_TAU1 + 1]), "e_rc3": math.exp(-dt / Q[L.RC_TAU1 + 2]),
+            "inv_tmap_w": 1 / (L.TMAP_W_END * Q[L.MOT_WMAX]), "inv_creep_v": 1 / Q[L.VCU_CREEP_V],
+            "inv_coast_span": 1 / coast_span, "inv_fade_span": 1 / max(Q[L.VCU_REGEN_VMIN], 0.5),
+            "ratio_per_eta": Q[L.RATIO] / Q[L.ETA_RED], "eta_per_ratio": Q[L.ETA_RED] / Q[L.RATIO],
+            "inv_wmax": 1 / Q[L.MOT_WMAX], "inv_tpk": 1 / Q[L.MOT_TPK],
+            "inv_prated": 1 / Q[L.DC_PRATED], "half_per_r0": 0.5 / Q[L.BAT_R0],
+            "dt_per_q": dt / Q[L.BAT_Q], "h2_per_amp": fuel_cell.hydrogen_flow(Q[L.FC_N], 1.0),
+        },
+        nested="stack",
+    )  # fmt: skip
+    area, j0 = Q[L.FC_AREA], Q[L.FC_J0]
+    _assert_fields(
+        c.stack,
+        {
+            "n_cells": Q[L.FC_N], "u_oc": Q[L.FC_UOC], "tafel": Q[L.FC_TAFEL],
+            "asinh_per_amp": 1 / (2 * j0 * area), "ohm_per_amp": Q[L.FC_RASR] / area,
+            "conc_per_amp": 1 / (Q[L.FC_JLIM] * area), "b_conc": Q[L.FC_BCONC],
+            "inv_area": 1 / area, "w2": (2 * j0) ** 2, "j_lim": Q[L.FC_JLIM],
+            "r_asr": Q[L.FC_RASR], "g2_scale": Q[L.FC_N] / area,
+            "g3_scale": Q[L.FC_N] / area**2, "bop1": Q[L.BOP1], "bop2": Q[L.BOP2],
+            "i_cap": Q[L.FC_ICAP],
+        },
+    )  # fmt: skip
+
+
+def test_pedal_and_brake_release_shares() -> None:
+    assert [vcu.pedal_released(x) for x in (0.0, 0.01, 0.02, 0.5)] == [1.0, 0.5, 0.0, 0.0]
+    assert vcu.brake_released(0.0) == 1.0 and vcu.brake_released(0.05) == 0.0
+    assert vcu.brake_released(0.025) == pytest.approx(0.5)
 
 
 # ---- battery --------------------------------------------------------------------------------

@@ -280,6 +280,27 @@ def test_vectorized_run_equals_single_runs_exactly() -> None:
         assert np.array_equal(one.x[0], batch.x[i])
 
 
+def test_a_shared_row_on_mixed_grades_equals_single_runs_exactly() -> None:
+    # one parameter row for all, runs of vehicles on one grade and a grade met twice: the
+    # per-call constants of each run are those a single vehicle forms for itself
+    grades = np.array([0.0, 0.04, 0.04, 0.0, -0.03, 0.04])
+    n = len(grades)
+    throttle = np.linspace(0.1, 0.9, n)
+    speeds = np.linspace(10.0, 60.0, n)
+    batch = VehicleModel(PARAMS, n=n)
+    batch.reset(speeds)
+    batch.set_road(grade_rad=grades)
+    for _ in range(100):
+        batch.step(throttle, 0.0, n_steps=10)
+    for i in range(n):
+        one = VehicleModel(PARAMS)
+        one.reset(float(speeds[i]))
+        one.set_road(grade_rad=float(grades[i]))
+        for _ in range(100):
+            one.step(float(throttle[i]), 0.0, n_steps=10)
+        assert np.array_equal(one.x[0], batch.x[i])
+
+
 # ---- behaviour --------------------------------------------------------------------------------
 def test_brakes_hold_the_car_on_a_grade_and_it_rolls_back_when_released() -> None:
     params = apply_overrides(PARAMS, {"vcu.creep_torque_Nm": 0.0})
