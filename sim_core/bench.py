@@ -1,13 +1,18 @@
 """Model speed at dt = 1 ms: one vehicle (the real-time driver) and a large batch (sweeps), for
 the fuel cell vehicle and, for comparison, the conventional reference vehicle.
 
-Compilation is warmed up first and excluded. Figures are wall-clock on this machine, one core.
+Compilation is warmed up first and excluded. Figures are wall-clock on this machine, one core;
+with ``workers``, the fuel cell batch also runs in chunks on that many processes of the local
+executor (:class:`sim_core.sweep.LocalExecutor`, as a sweep's chunks do), its workers started
+and their kernel loaded first.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -73,22 +78,98 @@ def _bench_vehicle(params: VehicleParams, batch_n: int, seconds: float) -> dict[
     }
 
 
+@dataclass(frozen=True)
+class BatchChunk:
+    """Vehicles ``first`` to ``first + n`` of the bench's batch of ``batch_n``, stepped for
+    ``seconds`` in the process the chunk runs in (picklable)."""
+
+    params: VehicleParams
+    batch_n: int
+    first: int
+    n: int
+    seconds: float
+
+
+def run_batch_chunk(
+    task: BatchChunk, progress: Callable[[float], None] | None = None
+) -> dict[str, Any]:
+    """Drive one :class:`BatchChunk` like the one-process batch (the same speeds and throttles
+    for its vehicles); returns its ``sim_s``, ``wall_s`` and the worker's ``pid``."""
+    speeds = np.linspace(0.0, 120.0, task.batch_n)[task.first : task.first + task.n]
+    throttle = np.linspace(0.0, 1.0, task.batch_n)[task.first : task.first + task.n]
+    batch = VehicleModel(task.params, n=task.n, dt_s=DT_S)
+    batch.reset(speeds)
+    ticks = max(round(task.seconds / (10 * DT_S)), 1)
+
+    def run() -> None:
+        for _ in range(ticks):
+            batch.step(throttle, 0.0, n_steps=10)
+
+    wall = _timed(run)
+    return {"sim_s": task.n * ticks * 10 * DT_S, "wall_s": wall, "pid": os.getpid()}
+
+
+def _bench_executor(
+    params: VehicleParams, batch_n: int, seconds: float, workers: int
+) -> dict[str, Any]:
+    """The batch in chunks (four per worker) on ``workers`` processes of the local executor:
+    its simulated seconds per wall second from the first chunk handed over to the last result
+    back (the workers started and their kernel loaded before)."""
+    from sim_core.sweep import LocalExecutor
+
+    per_chunk = max(1, -(-batch_n // (4 * workers)))
+    batch_seconds = min(seconds, 5.0)
+    tasks = [
+        BatchChunk(params, batch_n, first, min(per_chunk, batch_n - first), batch_seconds)
+        for first in range(0, batch_n, per_chunk)
+    ]
+    with LocalExecutor(workers) as executor:
+        # warm-up: each process starts and loads the kernel on a chunk of its own (the first
+        # one's start-up takes long enough for every process to be handed one)
+        warm = [BatchChunk(params, batch_n, 0, 1, 0.5)] * (2 * workers)
+        started = {r["pid"] for _, r in executor.run(run_batch_chunk, warm)}
+        t0 = time.perf_counter()
+        results = [r for _, r in executor.run(run_batch_chunk, tasks)]
+        wall = time.perf_counter() - t0
+    busy: dict[int, float] = {}  # per worker process, the time its chunks ran
+    for r in results:
+        busy[r["pid"]] = busy.get(r["pid"], 0.0) + r["wall_s"]
+    return {
+        "executor_workers": workers,
+        "executor_processes_used": len(started | set(busy)),
+        "executor_chunks": len(tasks),
+        "executor_batch_sim_s_per_wall_s": round(sum(r["sim_s"] for r in results) / wall, 1),
+        # the wall time beyond the busiest worker's chunks: handing tasks and results over
+        "executor_overhead_s": round(wall - max(busy.values()), 3),
+    }
+
+
 def run_bench(
     batch_n: int = 1000,
     seconds: float = 20.0,
     vehicle: str = "fcv_midsize",
     compare: str | None = "conventional_midsize",
+    workers: int | None = None,
 ) -> dict[str, Any]:
     """Benchmark figures (the ``bench`` CLI's JSON keys) of ``vehicle``; with ``compare``, the
     same figures of that vehicle too (keys prefixed with its powertrain, e.g.
     ``conventional_batch_ns_per_vehicle_step``) and its cost per step relative to ``vehicle``'s
-    (``<powertrain>_cost_ratio_single`` and ``..._batch``)."""
+    (``<powertrain>_cost_ratio_single`` and ``..._batch``). With ``workers``, the batch on that
+    many processes of the local executor too (``executor_*`` keys; ``executor_speedup``: its
+    simulated seconds per wall second over the one-process batch's)."""
     if batch_n < 1:
         raise ValueError("batch_n must be at least 1")
     if seconds <= 0:
         raise ValueError("seconds must be positive")
+    if workers is not None and workers < 1:
+        raise ValueError("workers must be at least 1")
     params = load_vehicle(vehicle)
     out: dict[str, Any] = {"vehicle": vehicle, **_bench_vehicle(params, batch_n, seconds)}
+    if workers is not None:
+        out |= _bench_executor(params, batch_n, seconds, workers)
+        out["executor_speedup"] = round(
+            out["executor_batch_sim_s_per_wall_s"] / out["batch_sim_s_per_wall_s"], 2
+        )
     if compare is None:
         return out
     other = load_vehicle(compare)

@@ -675,7 +675,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
 def cmd_bench(args: argparse.Namespace) -> None:
     from sim_core.bench import run_bench
 
-    result = run_bench(batch_n=args.batch_n, seconds=args.seconds)
+    result = run_bench(batch_n=args.batch_n, seconds=args.seconds, workers=args.workers)
     text = "\n".join(f"{k}: {v}" for k, v in result.items())
     _emit(args, result, text)
 
@@ -808,6 +808,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--batch-n", type=int, default=1000, help="vehicles in the batch")
     bench.add_argument(
         "--seconds", type=float, default=20.0, help="simulated seconds per measurement"
+    )
+    bench.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="also run the fuel cell batch on this many processes of the local executor",
     )
     bench.set_defaults(func=cmd_bench)
     return ap

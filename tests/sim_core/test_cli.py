@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -175,11 +176,27 @@ def test_fit_polarization_recovers_a_known_curve(tmp_path: Path) -> None:
 
 
 def test_bench_reports_the_contract_keys() -> None:
-    out = json.loads(cli("bench", "--json", "--batch-n", "50", "--seconds", "1").stdout)
+    args = ("bench", "--json", "--batch-n", "50", "--seconds", "1", "--workers", "1")
+    out = json.loads(cli(*args).stdout)
     for key in ("dt_s", "single_realtime_factor", "batch_n", "batch_sim_s_per_wall_s"):
         assert key in out
     assert out["dt_s"] == 0.001 and out["batch_n"] == 50
     assert out["single_realtime_factor"] > 0 and out["batch_sim_s_per_wall_s"] > 0
+    # the batch in chunks through the local executor (here its in-process form)
+    assert out["executor_workers"] == 1 and out["executor_processes_used"] == 1
+    assert out["executor_chunks"] == 4 and out["executor_batch_sim_s_per_wall_s"] > 0
+    assert out["executor_speedup"] == pytest.approx(
+        out["executor_batch_sim_s_per_wall_s"] / out["batch_sim_s_per_wall_s"], abs=0.01
+    )
+
+
+def test_a_bench_chunk_reports_its_simulated_seconds_and_process() -> None:
+    from sim_core.bench import BatchChunk, run_batch_chunk
+
+    params = load_vehicle("fcv_midsize")
+    out = run_batch_chunk(BatchChunk(params, batch_n=10, first=7, n=3, seconds=0.05))
+    assert out["sim_s"] == pytest.approx(3 * 0.05)
+    assert out["wall_s"] > 0 and out["pid"] == os.getpid()
 
 
 # ---- compare ---------------------------------------------------------------------------------
