@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from sim_core.components._util import clip, lerp_table
+from sim_core.components._util import asinh, clip, lerp_table
 from sim_core.layout import (
     BOP0,
     BOP1,
@@ -107,12 +107,14 @@ def stack_voltage(q: np.ndarray, i: float) -> float:
 @njit(cache=True, inline="always")
 def stack_voltage_c(c: StackConstants, i: float) -> float:
     """:func:`stack_voltage` from the stack's :class:`StackConstants`: the step's chain from
-    the solved current to the voltage, the DC/DC and the battery has no division in it."""
+    the solved current to the voltage, the DC/DC and the battery has no division in it (and
+    the activation term's :func:`~sim_core.components._util.asinh` no C library call above
+    half an exchange current)."""
     return float(
         c.n_cells
         * (
             c.u_oc
-            - c.tafel * math.asinh(i * c.asinh_per_amp)
+            - c.tafel * asinh(i * c.asinh_per_amp)
             - i * c.ohm_per_amp
             + c.b_conc * math.log(1.0 - i * c.conc_per_amp)
         )

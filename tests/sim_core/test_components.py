@@ -133,6 +133,14 @@ def test_kernel_cell_voltage_matches_parameter_model() -> None:
         assert fuel_cell.cell_voltage(Q, j) == pytest.approx(float(fc.cell_voltage(j)), rel=1e-13)
 
 
+def test_asinh_equals_the_c_librarys_to_two_ulp() -> None:
+    from sim_core.components._util import asinh
+
+    for x in np.concatenate([[0.0, 1e-300, 0.5, 1.0], np.geomspace(1e-6, 1e9, 4000)]):
+        want = math.asinh(float(x))
+        assert abs(asinh(float(x)) - want) <= 2 * math.ulp(want), x
+
+
 def test_stack_voltage_is_the_cell_voltage_times_the_cells() -> None:
     fc = PARAMS.fcv_fuel_cell
     for i in np.linspace(0.0, Q[L.FC_ICAP], 50):
