@@ -30,6 +30,13 @@ def _timed(fn: Callable[[], object]) -> float:
     return time.perf_counter() - t0
 
 
+def _timed_cpu(fn: Callable[[], object]) -> tuple[float, float]:
+    """(wall seconds, this process's CPU seconds) of ``fn()``."""
+    c0 = time.process_time()
+    wall = _timed(fn)
+    return wall, time.process_time() - c0
+
+
 def _bench_vehicle(params: VehicleParams, batch_n: int, seconds: float) -> dict[str, float]:
     steps = round(seconds / DT_S)
 
@@ -58,7 +65,7 @@ def _bench_vehicle(params: VehicleParams, batch_n: int, seconds: float) -> dict[
         for _ in range(batch_ticks):
             batch.step(throttle, 0.0, n_steps=10)
 
-    wall_batch = _timed(batch_run)
+    wall_batch, cpu_batch = _timed_cpu(batch_run)
 
     from sim_core.matrix import run_matrix
 
@@ -73,6 +80,8 @@ def _bench_vehicle(params: VehicleParams, batch_n: int, seconds: float) -> dict[
         "batch_n": batch_n,
         "batch_sim_s_per_wall_s": round(batch_n * batch_seconds / wall_batch, 1),
         "batch_ns_per_vehicle_step": round(wall_batch / (batch_n * batch_ticks * 10) * 1e9, 1),
+        # per second of this process's CPU time: what a core of its own gives on a loaded machine
+        "batch_sim_s_per_cpu_s": round(batch_n * batch_seconds / cpu_batch, 1),
         "matrix_conditions": len(conds),
         "matrix_wall_s": round(wall_matrix, 3),
     }
@@ -94,7 +103,8 @@ def run_batch_chunk(
     task: BatchChunk, progress: Callable[[float], None] | None = None
 ) -> dict[str, Any]:
     """Drive one :class:`BatchChunk` like the one-process batch (the same speeds and throttles
-    for its vehicles); returns its ``sim_s``, ``wall_s`` and the worker's ``pid``."""
+    for its vehicles); returns its ``sim_s``, ``wall_s``, ``cpu_s`` (its process's CPU time)
+    and the worker's ``pid``."""
     speeds = np.linspace(0.0, 120.0, task.batch_n)[task.first : task.first + task.n]
     throttle = np.linspace(0.0, 1.0, task.batch_n)[task.first : task.first + task.n]
     batch = VehicleModel(task.params, n=task.n, dt_s=DT_S)
@@ -105,8 +115,8 @@ def run_batch_chunk(
         for _ in range(ticks):
             batch.step(throttle, 0.0, n_steps=10)
 
-    wall = _timed(run)
-    return {"sim_s": task.n * ticks * 10 * DT_S, "wall_s": wall, "pid": os.getpid()}
+    wall, cpu = _timed_cpu(run)
+    return {"sim_s": task.n * ticks * 10 * DT_S, "wall_s": wall, "cpu_s": cpu, "pid": os.getpid()}
 
 
 def _bench_executor(
@@ -114,7 +124,8 @@ def _bench_executor(
 ) -> dict[str, Any]:
     """The batch in chunks (four per worker) on ``workers`` processes of the local executor:
     its simulated seconds per wall second from the first chunk handed over to the last result
-    back (the workers started and their kernel loaded before)."""
+    back (the workers started and their kernel loaded before), and the share of that time the
+    chunks had a CPU."""
     from sim_core.sweep import LocalExecutor
 
     per_chunk = max(1, -(-batch_n // (4 * workers)))
@@ -141,6 +152,8 @@ def _bench_executor(
         "executor_batch_sim_s_per_wall_s": round(sum(r["sim_s"] for r in results) / wall, 1),
         # the wall time beyond the busiest worker's chunks: handing tasks and results over
         "executor_overhead_s": round(wall - max(busy.values()), 3),
+        # the share of workers x wall time the chunks had a CPU (below 1: other load)
+        "executor_cpu_share": round(sum(r["cpu_s"] for r in results) / (workers * wall), 2),
     }
 
 

@@ -185,6 +185,7 @@ def test_bench_reports_the_contract_keys() -> None:
     # the batch in chunks through the local executor (here its in-process form)
     assert out["executor_workers"] == 1 and out["executor_processes_used"] == 1
     assert out["executor_chunks"] == 4 and out["executor_batch_sim_s_per_wall_s"] > 0
+    assert out["batch_sim_s_per_cpu_s"] > 0 and 0 < out["executor_cpu_share"] <= 1.05
     assert out["executor_speedup"] == pytest.approx(
         out["executor_batch_sim_s_per_wall_s"] / out["batch_sim_s_per_wall_s"], abs=0.01
     )
