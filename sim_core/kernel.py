@@ -1,7 +1,8 @@
 """The compiled vehicle step: one implementation for one driver and for large batches.
 
-``advance(x, p, pedals, env, dt_s, n_steps)`` steps every vehicle (row) of the state ``x`` by
-``n_steps`` fixed steps of ``dt_s`` with its pedals and environment held over the call. It is
+``advance(x, p, pedals, env, dt_s, n_steps, rows)`` steps the vehicles ``rows`` (all, or those
+still driving) of the state ``x`` (a row each) by ``n_steps`` fixed steps of ``dt_s`` with their
+pedals and environment held over the call. It is
 compiled with numba to machine code; the loop over vehicles is a compiled loop, so one vehicle
 costs about a microsecond per step and a thousand cost well under a microsecond each, with the
 exact same arithmetic per vehicle either way (a batch equals single runs bit for bit).
@@ -892,12 +893,12 @@ def advance_conventional(
 
 
 @njit(cache=True, inline="always")
-def _same_grade_until(env: np.ndarray, start: int, stop: int) -> int:
-    """The end of the run of vehicles from ``start`` (before ``stop``) on the grade of
-    vehicle ``start``."""
-    grade = env[start, L.GRADE]
+def _same_grade_until(env: np.ndarray, rows: np.ndarray, start: int, stop: int) -> int:
+    """The end of the run of the listed vehicles from ``rows[start]`` (before ``rows[stop]``)
+    on the grade of vehicle ``rows[start]``."""
+    grade = env[rows[start], L.GRADE]
     end = start + 1
-    while end < stop and env[end, L.GRADE] == grade:
+    while end < stop and env[rows[end], L.GRADE] == grade:
         end += 1
     return end
 
@@ -909,43 +910,47 @@ def _chassis_on_grade(q: np.ndarray, dt: float, grade: float) -> ChassisConstant
 
 @_njit_loop
 def advance(
-    x: np.ndarray, p: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int
-) -> None:
-    """Advance every vehicle of ``x`` (n, N_STATE) in place by n_steps steps of dt s; each row
-    runs its own powertrain (fuel cell or conventional, by its parameter row).
+    x: np.ndarray, p: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int,
+    rows: np.ndarray,
+) -> None:  # fmt: skip
+    """Advance the vehicles ``rows`` (indices into ``x``, ascending; ``np.arange(n)`` for all)
+    of ``x`` (n, N_STATE) in place by n_steps steps of dt s; each runs its own powertrain (fuel
+    cell or conventional, by its parameter row). The others are left untouched.
 
     The per-call constants (exact lag factors for dt, reciprocals of parameters, the grade's
     sine and cosine: pedals and road are held over the call) are formed once per parameter row
     and per run of vehicles on one grade: once for the whole batch when every vehicle shares
     one row and one grade.
     """
-    n = x.shape[0]
+    n = rows.shape[0]
     shared = p.shape[0] == 1
-    iv = 0
-    while iv < n:
-        q = p[0] if shared else p[iv]
-        end = n if shared else iv + 1  # the vehicles on this parameter row
+    k = 0
+    while k < n:
+        q = p[0] if shared else p[rows[k]]
+        end = n if shared else k + 1  # the listed vehicles on this parameter row
         k_brake = lag_factor(dt, q[L.BR_TAU])
-        jv = iv
+        j = k
         if q[L.PT_CONV] > 0.5:
             k_turbo = lag_factor(dt, q[L.E_TAU_T])
-            while jv < end:
-                stop = _same_grade_until(env, jv, end)
-                cc = _chassis_on_grade(q, dt, env[jv, L.GRADE])
-                for k in range(jv, stop):
+            while j < end:
+                stop = _same_grade_until(env, rows, j, end)
+                cc = _chassis_on_grade(q, dt, env[rows[j], L.GRADE])
+                for m in range(j, stop):
+                    i = rows[m]
                     advance_conventional(
-                        q, x[k], pedals[k], env[k], dt, n_steps, k_brake, k_turbo, cc
+                        q, x[i], pedals[i], env[i], dt, n_steps, k_brake, k_turbo, cc
                     )
-                jv = stop
+                j = stop
         else:
             c = fcv_constants(q, dt)
-            while jv < end:
-                stop = _same_grade_until(env, jv, end)
-                cc = _chassis_on_grade(q, dt, env[jv, L.GRADE])
-                for k in range(jv, stop):
-                    advance_fcv(q, x[k], pedals[k], env[k], dt, n_steps, k_brake, c, cc)
-                jv = stop
-        iv = end
+            while j < end:
+                stop = _same_grade_until(env, rows, j, end)
+                cc = _chassis_on_grade(q, dt, env[rows[j], L.GRADE])
+                for m in range(j, stop):
+                    i = rows[m]
+                    advance_fcv(q, x[i], pedals[i], env[i], dt, n_steps, k_brake, c, cc)
+                j = stop
+        k = end
 
 
 @_njit_loop_fma

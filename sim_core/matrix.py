@@ -14,6 +14,8 @@ parameter set), all stepped by one :class:`~sim_core.model.VehicleModel` batch i
    continued speed holding (uniform speed, on the seeded road of :mod:`sim_core.road`: grade
    changes, roughness under both axles, gusts).
 3. **done**: at the target speed, after ``duration_s``, or at ``max_time_s`` (target not reached).
+   From then on the vehicle is no longer stepped (the batch goes on until its last vehicle is
+   done; each vehicle's step is its own, so the others' results do not change).
 
 Recorded traces are sampled every tick (5 ms); events (``t_start_s``, ``t_release_s``,
 ``t_end_s``, speeds, ``reached_target``) go with them to :func:`sim_core.metrics.compute_metrics`
@@ -211,7 +213,8 @@ def drive_conditions(
             t_end = np.where(finish, t, t_end)
             last = np.where(finish, k - 1, last)
             phase = np.where(finish, 2, phase)
-        if (phase == 2).all():
+        finished = int(np.count_nonzero(phase == 2))
+        if finished == n:
             break
         # --- pedals
         cruise = (phase == 0) & ~standstill | (phase == 1) & (kind == 2)
@@ -232,7 +235,9 @@ def drive_conditions(
             car.env[dist_idx, L.WIND] = r["wind_mps"]
             car.env[dist_idx, L.ZROAD_F] = r["z_front_m"]
             car.env[dist_idx, L.ZROAD_R] = r["z_rear_m"]
-        car.step(throttle, brake, n_steps=TICK_STEPS)
+        # a vehicle that is done keeps its state: its trace ended before this tick
+        driving = None if finished == 0 else np.flatnonzero(phase != 2)
+        car.step(throttle, brake, n_steps=TICK_STEPS, only=driving)
         rec[k] = car.x[:, _TRACE_COLS]
         rec_pedals[k, :, 0] = throttle
         rec_pedals[k, :, 1] = brake

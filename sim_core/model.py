@@ -355,6 +355,17 @@ class VehicleState:
         return dict(zip(L.STATE_FIELDS, self._x[i].tolist(), strict=True))
 
 
+def _vehicle_indices(only: np.ndarray, n: int) -> np.ndarray:
+    """``only`` as the kernel's row list: integers in [0, n), ascending, each once."""
+    rows = np.asarray(only)
+    if rows.ndim != 1 or (rows.size and not np.issubdtype(rows.dtype, np.integer)):
+        raise ValueError(f"only must be a 1-D array of vehicle indices, got {only!r}")
+    rows = rows.astype(np.int64, copy=False)
+    if rows.size and (rows[0] < 0 or rows[-1] >= n or np.any(np.diff(rows) <= 0)):
+        raise ValueError(f"only must list vehicle indices in [0, {n}) in ascending order")
+    return rows
+
+
 def _pedal_array(name: str, value: object, n: int) -> np.ndarray | float:
     if isinstance(value, (str, bytes, bool)) or value is None:
         raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
@@ -402,6 +413,7 @@ class VehicleModel:
         self.x = np.zeros((n, L.N_STATE))
         self.env = np.zeros((n, L.N_ENV))
         self._pedals = np.zeros((n, 2))
+        self._every_vehicle = np.arange(n)
         self.state = VehicleState(self.x)
         self.reset()
 
@@ -448,16 +460,23 @@ class VehicleModel:
 
     # ---- stepping
     def step(
-        self, throttle: float | np.ndarray, brake: float | np.ndarray = 0.0, n_steps: int = 1
+        self,
+        throttle: float | np.ndarray,
+        brake: float | np.ndarray = 0.0,
+        n_steps: int = 1,
+        only: np.ndarray | None = None,
     ) -> VehicleState:
-        """Advance all vehicles by ``n_steps`` steps of ``dt_s`` with these pedals held."""
+        """Advance all vehicles by ``n_steps`` steps of ``dt_s`` with these pedals held; with
+        ``only`` (vehicle indices, ascending), just those: the others keep their state as it is
+        (each vehicle's step is its own, so the ones stepped come out the same either way)."""
         th = _pedal_array("throttle", throttle, self.n)
         br = _pedal_array("brake", brake, self.n)
         if not isinstance(n_steps, int) or n_steps < 1:
             raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
+        rows = self._every_vehicle if only is None else _vehicle_indices(only, self.n)
         self._pedals[:, 0] = th
         self._pedals[:, 1] = br
-        advance(self.x, self.p, self._pedals, self.env, self.dt_s, n_steps)
+        advance(self.x, self.p, self._pedals, self.env, self.dt_s, n_steps, rows)
         return self.state
 
     # ---- helpers for drivers

@@ -301,6 +301,34 @@ def test_a_shared_row_on_mixed_grades_equals_single_runs_exactly() -> None:
         assert np.array_equal(one.x[0], batch.x[i])
 
 
+def test_stepping_only_some_vehicles_leaves_the_others_and_changes_none_stepped() -> None:
+    conv = load_vehicle("conventional_midsize")
+    plist = [PARAMS, conv, PARAMS, conv, PARAMS]
+    speeds = np.array([0.0, 30.0, 50.0, 70.0, 90.0])
+    throttle = np.array([0.5, 0.4, 0.3, 0.2, 0.1])
+    every, some = VehicleModel(plist, n=5), VehicleModel(plist, n=5)
+    for car in (every, some):
+        car.reset(speeds)
+    only = np.array([0, 3, 4])
+    before = some.x.copy()
+    for _ in range(50):
+        every.step(throttle, 0.0, n_steps=5)
+        some.step(throttle, 0.0, n_steps=5, only=only)
+    assert np.array_equal(some.x[only], every.x[only])
+    assert np.array_equal(some.x[[1, 2]], before[[1, 2]])
+    assert not np.array_equal(every.x[[1, 2]], before[[1, 2]])
+
+
+@pytest.mark.parametrize("only", [[2, 1], [0, 0], [-1, 2], [5], [[0, 1]], [0.5]])
+def test_stepping_only_some_vehicles_wants_ascending_indices(only: list) -> None:
+    car = VehicleModel(PARAMS, n=5)
+    car.reset(20.0)
+    before = car.x.copy()
+    with pytest.raises(ValueError, match="only"):
+        car.step(0.2, 0.0, only=np.array(only))
+    assert np.array_equal(car.x, before)
+
+
 # ---- behaviour --------------------------------------------------------------------------------
 def test_brakes_hold_the_car_on_a_grade_and_it_rolls_back_when_released() -> None:
     params = apply_overrides(PARAMS, {"vcu.creep_torque_Nm": 0.0})
