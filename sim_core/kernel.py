@@ -1,8 +1,8 @@
 """The compiled vehicle step: one implementation for one driver and for large batches.
 
-``advance(x, p, pedals, env, dt_s, n_steps, rows)`` steps the vehicles ``rows`` (all, or those
-still driving) of the state ``x`` (a row each) by ``n_steps`` fixed steps of ``dt_s`` with their
-pedals and environment held over the call. It is
+``advance(x, p, prow, pedals, env, dt_s, n_steps, rows)`` steps the vehicles ``rows`` (all, or
+those still driving) of the state ``x`` (a row each; vehicle i has parameter row ``p[prow[i]]``)
+by ``n_steps`` fixed steps of ``dt_s`` with their pedals and environment held over the call. It is
 compiled with numba to machine code; the loop over vehicles is a compiled loop, so one vehicle
 costs about a microsecond per step and a thousand cost well under a microsecond each, with the
 exact same arithmetic per vehicle either way (a batch equals single runs bit for bit).
@@ -910,24 +910,27 @@ def _chassis_on_grade(q: np.ndarray, dt: float, grade: float) -> ChassisConstant
 
 @_njit_loop
 def advance(
-    x: np.ndarray, p: np.ndarray, pedals: np.ndarray, env: np.ndarray, dt: float, n_steps: int,
-    rows: np.ndarray,
+    x: np.ndarray, p: np.ndarray, prow: np.ndarray, pedals: np.ndarray, env: np.ndarray,
+    dt: float, n_steps: int, rows: np.ndarray,
 ) -> None:  # fmt: skip
     """Advance the vehicles ``rows`` (indices into ``x``, ascending; ``np.arange(n)`` for all)
-    of ``x`` (n, N_STATE) in place by n_steps steps of dt s; each runs its own powertrain (fuel
-    cell or conventional, by its parameter row). The others are left untouched.
+    of ``x`` (n, N_STATE) in place by n_steps steps of dt s; vehicle i has the parameter row
+    ``p[prow[i]]`` and runs its own powertrain (fuel cell or conventional, by that row). The
+    others are left untouched.
 
     The per-call constants (exact lag factors for dt, reciprocals of parameters, the grade's
-    sine and cosine: pedals and road are held over the call) are formed once per parameter row
-    and per run of vehicles on one grade: once for the whole batch when every vehicle shares
-    one row and one grade.
+    sine and cosine: pedals and road are held over the call) are formed once per run of listed
+    vehicles on one parameter row and per run of those on one grade: once for the whole batch
+    when every vehicle shares one row and one grade.
     """
     n = rows.shape[0]
-    shared = p.shape[0] == 1
     k = 0
     while k < n:
-        q = p[0] if shared else p[rows[k]]
-        end = n if shared else k + 1  # the listed vehicles on this parameter row
+        row = prow[rows[k]]
+        q = p[row]
+        end = k + 1  # the run of listed vehicles on this parameter row
+        while end < n and prow[rows[end]] == row:
+            end += 1
         k_brake = lag_factor(dt, q[L.BR_TAU])
         j = k
         if q[L.PT_CONV] > 0.5:

@@ -360,7 +360,7 @@ def _vehicle_indices(only: np.ndarray, n: int) -> np.ndarray:
     rows = np.asarray(only)
     if rows.ndim != 1 or (rows.size and not np.issubdtype(rows.dtype, np.integer)):
         raise ValueError(f"only must be a 1-D array of vehicle indices, got {only!r}")
-    rows = rows.astype(np.int64, copy=False)
+    rows = np.array(rows, dtype=np.int64)  # a writable copy: the kernel's one signature
     if rows.size and (rows[0] < 0 or rows[-1] >= n or np.any(np.diff(rows) <= 0)):
         raise ValueError(f"only must list vehicle indices in [0, {n}) in ascending order")
     return rows
@@ -409,7 +409,18 @@ class VehicleModel:
         self.params: list[VehicleParams] = plist
         self.n = n
         self.dt_s = float(dt_s)
-        self.p = np.ascontiguousarray(np.stack([compile_params(pp) for pp in plist]))
+        # each distinct parameter set compiled once; the kernel gets the distinct rows and each
+        # vehicle's row (so its per-call constants are formed once per run of vehicles on one)
+        index: dict[int, int] = {}
+        for pp in plist:
+            index.setdefault(id(pp), len(index))
+        distinct = {id(pp): pp for pp in plist}
+        self._p_rows = np.ascontiguousarray(
+            np.stack([compile_params(distinct[key]) for key in index])
+        )
+        row = np.array([index[id(pp)] for pp in plist], dtype=np.int64)
+        self._param_row = np.broadcast_to(row, (n,)).copy()  # (writable: one kernel signature)
+        self.p = self._p_rows if len(index) == len(plist) else self._p_rows[row]
         self.x = np.zeros((n, L.N_STATE))
         self.env = np.zeros((n, L.N_ENV))
         self._pedals = np.zeros((n, 2))
@@ -476,7 +487,9 @@ class VehicleModel:
         rows = self._every_vehicle if only is None else _vehicle_indices(only, self.n)
         self._pedals[:, 0] = th
         self._pedals[:, 1] = br
-        advance(self.x, self.p, self._pedals, self.env, self.dt_s, n_steps, rows)
+        advance(
+            self.x, self._p_rows, self._param_row, self._pedals, self.env, self.dt_s, n_steps, rows
+        )
         return self.state
 
     # ---- helpers for drivers

@@ -301,6 +301,25 @@ def test_a_shared_row_on_mixed_grades_equals_single_runs_exactly() -> None:
         assert np.array_equal(one.x[0], batch.x[i])
 
 
+def test_runs_of_vehicles_on_one_parameter_set_equal_single_runs_exactly() -> None:
+    # as a sweep lays them out: each set for a run of consecutive vehicles, one set twice
+    variant = apply_overrides(PARAMS, {"vehicle.mass_kg": 2100.0})
+    plist = [variant, variant, PARAMS, PARAMS, PARAMS, variant]
+    speeds = np.linspace(0.0, 100.0, len(plist))
+    batch = VehicleModel(plist, n=len(plist))
+    assert batch.p.shape == (len(plist), L.N_PARAM)
+    assert np.array_equal(batch.p[0], batch.p[5]) and np.array_equal(batch.p[2], batch.p[4])
+    batch.reset(speeds)
+    for _ in range(100):
+        batch.step(0.4, 0.0, n_steps=10)
+    for i, params in enumerate(plist):
+        one = VehicleModel(params)
+        one.reset(float(speeds[i]))
+        for _ in range(100):
+            one.step(0.4, 0.0, n_steps=10)
+        assert np.array_equal(one.x[0], batch.x[i])
+
+
 def test_stepping_only_some_vehicles_leaves_the_others_and_changes_none_stepped() -> None:
     conv = load_vehicle("conventional_midsize")
     plist = [PARAMS, conv, PARAMS, conv, PARAMS]
