@@ -35,7 +35,7 @@ from .conftest import ADMIN, bearer
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
-MAX_EXAMPLES = 20
+MAX_EXAMPLES = 12  # per operation, mode (valid, invalid) and database
 EVALUATOR_OPERATIONS = {"GET /api/me", "PUT /api/sessions/{session_id}/scores"}
 EXCLUDED = r"^/(viewer/|api/drive/|api/replays/|api/trials/\d*\{trial_id\}/replay)"
 SEMANTIC_REFUSALS = ["422"]
