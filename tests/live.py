@@ -54,7 +54,11 @@ def live_studio(settings: Settings) -> Iterator[Live]:
         time.sleep(0.02)
     base = f"http://127.0.0.1:{port}"
     try:
-        with httpx.Client(base_url=base, timeout=30.0) as http:
+        # a pooled connection is dropped after 2 s idle: uvicorn closes idle ones after 5 s
+        # (timeout_keep_alive), httpx keeps them 5 s too, and a request sent on one the server
+        # is closing at that moment is reset (a POST is not retried)
+        limits = httpx.Limits(keepalive_expiry=2.0)
+        with httpx.Client(base_url=base, timeout=30.0, limits=limits) as http:
             yield Live(base_url=base, app=app, http=http)
     finally:
         server.should_exit = True
