@@ -3,8 +3,10 @@ fixtures (SQLite file, PostgreSQL when configured), and a live studio for the br
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
@@ -51,3 +53,32 @@ def live(tmp_path: Path) -> Iterator[Live]:
     )
     with live_studio(live_settings) as running:
         yield running
+
+
+@contextmanager
+def admin_tab(
+    browser: Any, timeout_ms: int, init_scripts: Sequence[str] = (), failed_loads: bool = False
+) -> Iterator[Any]:
+    """A dashboard tab (1400×1000) logged in with the admin token, ``init_scripts`` added; the
+    block fails on any page error or console error (a failed resource load too if
+    ``failed_loads``)."""
+    context = browser.new_context(viewport={"width": 1400, "height": 1000})
+    context.add_init_script(f"sessionStorage.setItem('studio.adminToken', '{ADMIN_TOKEN}')")
+    for script in init_scripts:
+        context.add_init_script(script)
+    tab = context.new_page()
+    tab.set_default_timeout(timeout_ms)
+    errors: list[str] = []
+    tab.on("pageerror", lambda e: errors.append(str(e)))
+    tab.on(
+        "console",
+        lambda m: (
+            errors.append(m.text)
+            if m.type == "error"
+            and (failed_loads or not m.text.startswith("Failed to load resource"))
+            else None
+        ),
+    )
+    yield tab
+    context.close()
+    assert errors == []

@@ -14,7 +14,7 @@ from backend.domain import RunStatus
 from backend.models import BatchRun, ScoreHistory, Trial, utcnow
 from sim_core.conditions import CONDITIONS
 from tests.analysis import seed
-from tests.analysis.conftest import ADMIN, ADMIN_TOKEN
+from tests.analysis.conftest import ADMIN, admin_tab
 from tests.backend.conftest import bearer
 from tests.live import Live
 
@@ -31,23 +31,8 @@ TIP = [c for c in CONDITIONS if CONDITIONS[c].category == "tip_in_tip_out"]
 @pytest.fixture
 def page(browser, live: Live) -> Iterator[Any]:
     """A dashboard tab logged in with the admin token; fails the test on any page error."""
-    context = browser.new_context(viewport={"width": 1400, "height": 1000})
-    context.add_init_script(f"sessionStorage.setItem('studio.adminToken', '{ADMIN_TOKEN}')")
-    tab = context.new_page()
-    tab.set_default_timeout(TIMEOUT_MS)
-    errors: list[str] = []
-    tab.on("pageerror", lambda e: errors.append(str(e)))
-    tab.on(
-        "console",
-        lambda m: (
-            errors.append(m.text)
-            if m.type == "error" and not m.text.startswith("Failed to load resource")
-            else None
-        ),
-    )
-    yield tab
-    context.close()
-    assert errors == []
+    with admin_tab(browser, TIMEOUT_MS) as tab:
+        yield tab
 
 
 def _close(shown: str, value: float, decimals: int) -> bool:

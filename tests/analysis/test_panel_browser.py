@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 
 from tests.analysis import seed
-from tests.analysis.conftest import ADMIN, ADMIN_TOKEN
+from tests.analysis.conftest import ADMIN, admin_tab
 from tests.live import Live
 
 pytestmark = [pytest.mark.integration, pytest.mark.browser]
@@ -23,16 +23,8 @@ PLOTS = ["f-plot", "p-plot", "mse-plot", "p-mse-plot", "profile-plot", "tucker-p
 @pytest.fixture
 def page(browser, live: Live) -> Iterator[Any]:
     """A dashboard tab logged in with the admin token; fails the test on any page error."""
-    context = browser.new_context(viewport={"width": 1400, "height": 1000})
-    context.add_init_script(f"sessionStorage.setItem('studio.adminToken', '{ADMIN_TOKEN}')")
-    tab = context.new_page()
-    tab.set_default_timeout(TIMEOUT_MS)
-    errors: list[str] = []
-    tab.on("pageerror", lambda e: errors.append(str(e)))
-    tab.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-    yield tab
-    context.close()
-    assert errors == []
+    with admin_tab(browser, TIMEOUT_MS, failed_loads=True) as tab:
+        yield tab
 
 
 def test_panel_page_renders_the_plots_flags_and_mixed_model(page, live: Live) -> None:

@@ -18,7 +18,7 @@ from pydantic import SecretStr
 from backend.domain import RunStatus
 from backend.models import Sweep, utcnow
 from backend.settings import REPO_ROOT, Settings
-from tests.analysis.conftest import ADMIN, ADMIN_TOKEN
+from tests.analysis.conftest import ADMIN, ADMIN_TOKEN, admin_tab
 from tests.live import Live, live_studio
 
 pytestmark = [pytest.mark.integration, pytest.mark.browser, pytest.mark.slow]
@@ -59,24 +59,8 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
 @pytest.fixture
 def page(browser, live: Live) -> Iterator[Any]:
     """A dashboard tab logged in with the admin token; fails the test on any page error."""
-    context = browser.new_context(viewport={"width": 1400, "height": 1000})
-    context.add_init_script(f"sessionStorage.setItem('studio.adminToken', '{ADMIN_TOKEN}')")
-    context.add_init_script(CSP_WATCH)
-    tab = context.new_page()
-    tab.set_default_timeout(TIMEOUT_MS)
-    errors: list[str] = []
-    tab.on("pageerror", lambda e: errors.append(str(e)))
-    tab.on(
-        "console",
-        lambda m: (
-            errors.append(m.text)
-            if m.type == "error" and not m.text.startswith("Failed to load resource")
-            else None
-        ),
-    )
-    yield tab
-    context.close()
-    assert errors == []
+    with admin_tab(browser, TIMEOUT_MS, [CSP_WATCH]) as tab:
+        yield tab
 
 
 def _front(points: list[tuple[int, float, float]]) -> list[int]:
