@@ -281,6 +281,16 @@ function pText(p) {
   return p < 0.001 ? p.toExponential(1) : p.toFixed(3);
 }
 
+/**
+ * An F statistic; the API sends an infinite F (no variation within the products) as null with
+ * p = 0, shown as ∞ rather than as a missing value.
+ * @param {number | null} f
+ * @param {number | null} p
+ */
+function fText(f, p) {
+  return f === null && p === 0 ? "∞" : fmt(f);
+}
+
 /** @param {Panel} panel */
 function anovaTable(panel) {
   return table(
@@ -364,7 +374,7 @@ function flagsSection(id, panel) {
           h("h3", {}, "The vehicle effect with and without the flagged evaluators"),
           table(
             ["Indicator", "F (all)", "p (all)", "F (without flagged)", "p (without flagged)"],
-            without.product_tests.map((t) => h("tr", { dataset: { indicator: t.indicator } }, h("td", {}, t.indicator), h("td", { class: "num" }, fmt(t.f_with)), h("td", { class: "num" }, pText(t.p_with)), h("td", { class: "num" }, fmt(t.f_without)), h("td", { class: "num" }, pText(t.p_without)))),
+            without.product_tests.map((t) => h("tr", { dataset: { indicator: t.indicator } }, h("td", {}, t.indicator), h("td", { class: "num" }, fText(t.f_with, t.p_with)), h("td", { class: "num" }, pText(t.p_with)), h("td", { class: "num" }, fText(t.f_without, t.p_without)), h("td", { class: "num" }, pText(t.p_without)))),
             { id: "with-without", class: "data" },
           ),
         ]
