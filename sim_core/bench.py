@@ -2,7 +2,10 @@
 the fuel cell vehicle and, for comparison, the conventional reference vehicle.
 
 Compilation is warmed up first and excluded. Figures are wall-clock on this machine, one core;
-with ``workers``, the fuel cell batch also runs in chunks on that many processes of the local
+the batch and executor figures are the best of ``repeat`` measurements (as :mod:`timeit`
+advises: other load on the machine only ever slows a run down, so the fastest is the closest to
+what the code itself costs; the single-vehicle figures are long enough as they are). With
+``workers``, the fuel cell batch also runs in chunks on that many processes of the local
 executor (:class:`sim_core.sweep.LocalExecutor`, as a sweep's chunks do), its workers started
 and their kernel loaded first.
 """
@@ -37,7 +40,9 @@ def _timed_cpu(fn: Callable[[], object]) -> tuple[float, float]:
     return wall, time.process_time() - c0
 
 
-def _bench_vehicle(params: VehicleParams, batch_n: int, seconds: float) -> dict[str, float]:
+def _bench_vehicle(
+    params: VehicleParams, batch_n: int, seconds: float, repeat: int = 1
+) -> dict[str, float]:
     steps = round(seconds / DT_S)
 
     one = VehicleModel(params, n=1, dt_s=DT_S)
@@ -62,10 +67,11 @@ def _bench_vehicle(params: VehicleParams, batch_n: int, seconds: float) -> dict[
     batch_ticks = round(batch_seconds / (10 * DT_S))
 
     def batch_run() -> None:
+        batch.reset(np.linspace(0.0, 120.0, batch_n))
         for _ in range(batch_ticks):
             batch.step(throttle, 0.0, n_steps=10)
 
-    wall_batch, cpu_batch = _timed_cpu(batch_run)
+    wall_batch, cpu_batch = min(_timed_cpu(batch_run) for _ in range(repeat))
 
     from sim_core.matrix import run_matrix
 
@@ -120,15 +126,18 @@ def run_batch_chunk(
 
 
 def _bench_executor(
-    params: VehicleParams, batch_n: int, seconds: float, workers: int
-) -> dict[str, Any]:
-    """The batch in chunks (four per worker) on ``workers`` processes of the local executor:
+    params: VehicleParams, batch_n: int, seconds: float, workers: int, repeat: int = 1,
+    chunks_per_worker: int = 4,
+) -> dict[str, Any]:  # fmt: skip
+    """The batch in chunks (``chunks_per_worker`` each, four as a sweep cuts its variants by
+    default: :func:`sim_core.sweep.executor.chunk_variants`) on ``workers`` processes of the local
+    executor:
     its simulated seconds per wall second from the first chunk handed over to the last result
     back (the workers started and their kernel loaded before), and the share of that time the
     chunks had a CPU."""
     from sim_core.sweep import LocalExecutor
 
-    per_chunk = max(1, -(-batch_n // (4 * workers)))
+    per_chunk = max(1, -(-batch_n // (chunks_per_worker * workers)))
     batch_seconds = min(seconds, 5.0)
     tasks = [
         BatchChunk(params, batch_n, first, min(per_chunk, batch_n - first), batch_seconds)
@@ -139,9 +148,12 @@ def _bench_executor(
         # one's start-up takes long enough for every process to be handed one)
         warm = [BatchChunk(params, batch_n, 0, 1, 0.5)] * (2 * workers)
         started = {r["pid"] for _, r in executor.run(run_batch_chunk, warm)}
-        t0 = time.perf_counter()
-        results = [r for _, r in executor.run(run_batch_chunk, tasks)]
-        wall = time.perf_counter() - t0
+        runs = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            done = [r for _, r in executor.run(run_batch_chunk, tasks)]
+            runs.append((time.perf_counter() - t0, done))
+        wall, results = min(runs, key=lambda run: run[0])
     busy: dict[int, float] = {}  # per worker process, the time its chunks ran
     for r in results:
         busy[r["pid"]] = busy.get(r["pid"], 0.0) + r["wall_s"]
@@ -163,23 +175,30 @@ def run_bench(
     vehicle: str = "fcv_midsize",
     compare: str | None = "conventional_midsize",
     workers: int | None = None,
+    repeat: int = 3,
+    chunks_per_worker: int = 4,
 ) -> dict[str, Any]:
     """Benchmark figures (the ``bench`` CLI's JSON keys) of ``vehicle``; with ``compare``, the
     same figures of that vehicle too (keys prefixed with its powertrain, e.g.
     ``conventional_batch_ns_per_vehicle_step``) and its cost per step relative to ``vehicle``'s
     (``<powertrain>_cost_ratio_single`` and ``..._batch``). With ``workers``, the batch on that
     many processes of the local executor too (``executor_*`` keys; ``executor_speedup``: its
-    simulated seconds per wall second over the one-process batch's)."""
+    simulated seconds per wall second over the one-process batch's). The batch figures are the
+    best of ``repeat`` runs."""
     if batch_n < 1:
         raise ValueError("batch_n must be at least 1")
     if seconds <= 0:
         raise ValueError("seconds must be positive")
     if workers is not None and workers < 1:
         raise ValueError("workers must be at least 1")
+    if repeat < 1:
+        raise ValueError("repeat must be at least 1")
+    if chunks_per_worker < 1:
+        raise ValueError("chunks_per_worker must be at least 1")
     params = load_vehicle(vehicle)
-    out: dict[str, Any] = {"vehicle": vehicle, **_bench_vehicle(params, batch_n, seconds)}
+    out: dict[str, Any] = {"vehicle": vehicle, **_bench_vehicle(params, batch_n, seconds, repeat)}
     if workers is not None:
-        out |= _bench_executor(params, batch_n, seconds, workers)
+        out |= _bench_executor(params, batch_n, seconds, workers, repeat, chunks_per_worker)
         out["executor_speedup"] = round(
             out["executor_batch_sim_s_per_wall_s"] / out["batch_sim_s_per_wall_s"], 2
         )
@@ -187,7 +206,7 @@ def run_bench(
         return out
     other = load_vehicle(compare)
     prefix = other.powertrain if other.powertrain != params.powertrain else compare
-    figures = _bench_vehicle(other, batch_n, seconds)
+    figures = _bench_vehicle(other, batch_n, seconds, repeat)
     out[f"{prefix}_vehicle"] = compare
     for key in ("single_us_per_step", "single_realtime_factor", "batch_ns_per_vehicle_step",
                 "batch_sim_s_per_wall_s", "matrix_wall_s"):  # fmt: skip

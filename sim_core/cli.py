@@ -675,7 +675,16 @@ def cmd_sweep(args: argparse.Namespace) -> None:
 def cmd_bench(args: argparse.Namespace) -> None:
     from sim_core.bench import run_bench
 
-    result = run_bench(batch_n=args.batch_n, seconds=args.seconds, workers=args.workers)
+    for name in ("batch_n", "workers", "repeat", "chunks_per_worker"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            raise CLIError(f"--{name.replace('_', '-')}: must be at least 1, got {value}")
+    if args.seconds <= 0:
+        raise CLIError(f"--seconds: must be positive, got {args.seconds}")
+    result = run_bench(
+        batch_n=args.batch_n, seconds=args.seconds, workers=args.workers, repeat=args.repeat,
+        chunks_per_worker=args.chunks_per_worker,
+    )  # fmt: skip
     text = "\n".join(f"{k}: {v}" for k, v in result.items())
     _emit(args, result, text)
 
@@ -814,6 +823,19 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         help="also run the fuel cell batch on this many processes of the local executor",
+    )
+    bench.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="batch and executor measurements: the best of this many runs (default 3)",
+    )
+    bench.add_argument(
+        "--chunks-per-worker",
+        type=int,
+        default=4,
+        help="with --workers: cut the batch into this many chunks per worker (default 4, as a "
+        "sweep does; 1: each worker steps an equal share of the one batch)",
     )
     bench.set_defaults(func=cmd_bench)
     return ap

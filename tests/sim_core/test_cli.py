@@ -176,7 +176,18 @@ def test_fit_polarization_recovers_a_known_curve(tmp_path: Path) -> None:
 
 
 def test_bench_reports_the_contract_keys() -> None:
-    args = ("bench", "--json", "--batch-n", "50", "--seconds", "1", "--workers", "1")
+    args = (
+        "bench",
+        "--json",
+        "--batch-n",
+        "50",
+        "--seconds",
+        "1",
+        "--workers",
+        "1",
+        "--repeat",
+        "2",
+    )
     out = json.loads(cli(*args).stdout)
     for key in ("dt_s", "single_realtime_factor", "batch_n", "batch_sim_s_per_wall_s"):
         assert key in out
@@ -189,6 +200,18 @@ def test_bench_reports_the_contract_keys() -> None:
     assert out["executor_speedup"] == pytest.approx(
         out["executor_batch_sim_s_per_wall_s"] / out["batch_sim_s_per_wall_s"], abs=0.01
     )
+
+
+@pytest.mark.parametrize(
+    "option", ["--repeat", "--batch-n", "--workers", "--seconds", "--chunks-per-worker"]
+)
+def test_bench_refuses_a_count_below_one_naming_the_option(
+    option: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from sim_core.cli import main
+
+    assert main(["bench", option, "0"]) == 2
+    assert f"{option}: must be" in capsys.readouterr().err
 
 
 def test_a_bench_chunk_reports_its_simulated_seconds_and_process() -> None:
