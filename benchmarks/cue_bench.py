@@ -291,6 +291,10 @@ def photon(
     }
 
 
+def _ms(value: float | None) -> str:
+    return "–" if value is None else f"{value:.1f}"
+
+
 def _decode_frames(payload: bytes) -> list[dict[str, Any]]:
     import msgspec
     import zstandard
@@ -450,6 +454,16 @@ def main() -> None:
             "  per page, input to the state's arrival p50/p99 "
             f"{parts['transport_p50_ms']:.1f}/{parts['transport_p99_ms']:.1f} ms, arrival to "
             f"the frame {parts['display_p50_ms']:.1f}/{parts['display_p99_ms']:.1f} ms"
+        )
+        split = [("the page's wait for the input", "input_wait"), ("the server", "server"),
+                 ("sockets, event loops and the page's wait for the state", "wire")]  # fmt: skip
+        print(
+            "    of the first: "
+            + ", ".join(
+                f"{label} {_ms(parts.get(f'{key}_p50_ms'))}/{_ms(parts.get(f'{key}_p99_ms'))}"
+                for label, key in split
+            )
+            + " (p50/p99 ms)"
         )
     if summary["socket_rtt_p99_ms"] is not None:
         print(

@@ -347,6 +347,13 @@ class VehicleStateOut(_Out):
     cruise: bool = Field(description="the cruise assist drives the pedals")
     input_lost: bool = Field(description="no pedal input for the timeout: pedals held at 0")
     echo_t_ms: float | None = Field(description="t_ms of the newest pedal message applied")
+    echo_server_ms: float | None = Field(
+        default=None,
+        description="in the first state that applies a pedal message only: ms from that "
+        "message reaching the server to this state being encoded (the sim host's wait for "
+        "its tick, the tick and the hand-over; the client's round trip minus this is its "
+        "own and the network's share); null in the other states",
+    )
     lateness_ms: float = Field(description="how late this tick started")
     cue: CueSignals | None = Field(default=None, description="with a cue profile only")
 

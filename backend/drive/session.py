@@ -477,6 +477,11 @@ def _state_text(
         "cruise": tick.cruise,
         "input_lost": tick.lost,
         "echo_t_ms": tick.echo_t_ms,
+        "echo_server_ms": (
+            None
+            if tick.fresh_received_s is None
+            else (time.perf_counter() - tick.fresh_received_s) * 1e3
+        ),
         "lateness_ms": tick.lateness_s * 1e3,
         "cue": _cue_signals(row, powertrain) if cues else None,
     }

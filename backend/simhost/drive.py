@@ -145,6 +145,9 @@ class TickOut(NamedTuple):
     cruise: bool
     lost: bool
     echo_t_ms: float | None
+    # the pedal message this tick is the first to apply: when it reached the web process
+    # (time.perf_counter(), CLOCK_MONOTONIC: any process); None when the input is not new
+    fresh_received_s: float | None
     lateness_s: float
     jerk_mps3: float
     stream: bool  # send this state to the socket (every other tick and fresh inputs)
@@ -258,6 +261,7 @@ class DriveSim:
             cruise=self.cruise,
             lost=lost,
             echo_t_ms=sample.t_ms if sample is not None else None,
+            fresh_received_s=sample.received_s if fresh and sample is not None else None,
             lateness_s=late_s,
             jerk_mps3=jerk,
             stream=stream,

@@ -94,6 +94,7 @@
  * @property {boolean} cruise
  * @property {boolean} input_lost
  * @property {number | null} echo_t_ms
+ * @property {number | null} [echo_server_ms]
  * @property {number} time_s simulated time since the drive started
  * @property {number} distance_m
  * @property {number} lateness_ms

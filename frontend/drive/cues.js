@@ -156,7 +156,7 @@ export class Cues {
     this.distance = s.distance_m;
     const signals = s.cue;
     if (!this.profile || !signals) {
-      this.latency.arrived(s.echo_t_ms, now, null, false);
+      this.latency.arrived(s.echo_t_ms, now, null, false, s.echo_server_ms ?? null);
       return;
     }
     const dt = this.lastTime === null ? 0 : s.time_s - this.lastTime;
@@ -168,7 +168,8 @@ export class Cues {
     this.sound.update(s.speed_mps, signals);
     const pad = this.profile.haptics.enabled ? firstGamepad() : null;
     const felt = this.rumble.update(pad, s.time_s, s.speed_mps, signals, now);
-    this.latency.arrived(s.echo_t_ms, now, this.sound.running ? this.sound.outputLatencyMs() : null, felt);
+    const soundExtra = this.sound.running ? this.sound.outputLatencyMs() : null;
+    this.latency.arrived(s.echo_t_ms, now, soundExtra, felt, s.echo_server_ms ?? null);
   }
 
   /** @param {number} now the frame's time */

@@ -106,8 +106,9 @@ def test_a_drive_zeroes_stale_input_and_says_so() -> None:
     first = drive.tick(100.005, 0.0, sample)
     assert first is not None and first.stream and first.throttle == 0.5
     assert first.echo_t_ms == 123.0 and not first.lost
+    assert first.fresh_received_s == 100.0  # the first tick to apply it says when it came
     quiet = drive.tick(100.0 + INPUT_TIMEOUT_S - 0.01, 0.0, sample)  # same sample, still fresh
-    assert quiet is None or quiet.throttle == 0.5
+    assert quiet is None or (quiet.throttle == 0.5 and quiet.fresh_received_s is None)
     lost = drive.tick(100.0 + INPUT_TIMEOUT_S + 0.01, 0.0, sample)
     assert lost is not None and lost.lost and lost.throttle == 0.0 and lost.brake == 0.0
     assert [code for code, _ in lost.notices] == ["input_lost"]

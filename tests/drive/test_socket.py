@@ -100,6 +100,17 @@ def test_drive_of_start_50_matches_a_headless_run_of_the_same_pedals(
     span_s = states[-1]["time_s"] - states[0]["time_s"]
     assert len({s["time_s"] for s in states}) / span_s >= 30.0
     assert all(s["echo_t_ms"] is not None for s in states[len(states) // 2 :])
+    # the server's share of the round trip, once per pedal message: in the first state that
+    # echoes it, null in the states that repeat that echo
+    first_echo: dict[float, dict] = {}
+    for s in states:
+        if s["echo_t_ms"] is not None:
+            first_echo.setdefault(s["echo_t_ms"], s)
+    timed = [s for s in states if s["echo_server_ms"] is not None]
+    assert timed and all(first_echo[s["echo_t_ms"]] is s for s in timed)
+    # at most a tick's wait and the tick itself, on a machine that gave the host its core
+    assert all(s["echo_server_ms"] >= 0 for s in timed)
+    assert np.median([s["echo_server_ms"] for s in timed]) < 1000 * TICK_S * 5
 
     # the trial record: times, lateness, trace and the metrics of the actual drive
     mine = live_server.http.get(f"/api/sessions/{session['id']}/trials", headers=bearer(token))
