@@ -17,7 +17,11 @@ own frame rate), strip charts every :data:`CHART_PERIOD_S` (5 Hz, sampled every
 model's wheel speed times the simulated time since the previous update; they are drawn with
 the vehicle's own rolling radius and wheelbase (``tire.radius_m`` and
 ``vehicle.wheelbase_m`` of its parameters, given when the viewer is built), so a wheel's rim
-moves with the road under it.
+moves with the road under it. While no browser is connected an update keeps only the time
+history (wheel angle, chart samples) and sends nothing: a drive nobody watches in 3D (the
+evaluator's page shows its own driver's-eye view, or the tab is closed) costs the viewer host
+next to nothing; the first update after a client connects shows the scene, gauges and charts
+as they are then (viser has given the new client the scene as last sent).
 Cameras: *chase* (behind and above, fixed relative to the car) or *driver's eye* (moves with
 the body, so pitch tilts the view), selected in the panel. In the driver's eye the cabin and
 roof boxes are hidden and a dashboard silhouette shown: the view is from the seat over the
@@ -563,7 +567,8 @@ class DriveViewer:
         self, row: np.ndarray, throttle: float, brake: float, cruise: bool, jerk_mps3: float
     ) -> None:
         """Show the newest state: ``row`` in ``STATE_FIELDS`` order, pedals in [0, 1],
-        ``jerk_mps3`` the display jerk (filtered). Call it at the frame rate wanted."""
+        ``jerk_mps3`` the display jerk (filtered). Call it at the frame rate wanted. Sent to the
+        browsers only while one is connected (the time history is kept either way)."""
         if self._stopped:
             return
         t_s = float(row[_I["time_s"]])
@@ -582,6 +587,8 @@ class DriveViewer:
                 jerk_mps3,
             )
             self._chart_len = min(self._chart_len + 1, self._chart.shape[1])
+        if not self.server.get_clients():
+            return  # nobody watches: gauges and charts are due again when somebody does
         self._update_scene(row)
         if t_s >= self._next_gauge_t:
             self._next_gauge_t = max(self._next_gauge_t + GAUGE_PERIOD_S, t_s)

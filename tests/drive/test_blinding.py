@@ -11,7 +11,7 @@ import zstandard
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from .conftest import ADMIN, DriveClient, LiveServer, SessionOpener
+from .conftest import ADMIN, DriveClient, LiveServer, SessionOpener, announce_camera
 
 pytestmark = pytest.mark.integration
 Clients = Callable[..., DriveClient]
@@ -37,6 +37,7 @@ def _viewer_bytes(live: LiveServer, path: str, seconds: float = 3.0) -> bytes:
         max_size=None,
         compression=None,
     ) as viewer:
+        announce_camera(viewer)
         end = time.monotonic() + seconds
         while (left := end - time.monotonic()) > 0:
             try:

@@ -1,13 +1,16 @@
-"""The 3D scene's car is the simulated car: wheelbase and wheel radius from its parameters."""
+"""The 3D scene's car is the simulated car: wheelbase and wheel radius from its parameters;
+a scene nobody watches sends nothing and is up to date when somebody does."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing as mp
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from websockets.sync.client import connect
 
 from backend.viewer.host import Created, CreateViewer, _Viewers
 from backend.viewer.scene import DriveViewer
@@ -15,9 +18,24 @@ from sim_core.layout import STATE_INDEX
 from sim_core.model import VehicleModel
 from sim_core.params import VehicleParams, apply_overrides, load_vehicle
 
-from .conftest import wait_until
+from .conftest import VISER_SUBPROTOCOL, announce_camera, wait_until
 
 FRAME_S = 1.0 / 30.0  # the viewer feed's rate
+
+
+@contextlib.contextmanager
+def watching(scene: DriveViewer) -> Iterator[None]:
+    """A browser's websocket connected to ``scene``'s viser server (until the block ends)."""
+    with connect(
+        f"ws://127.0.0.1:{scene.port}",
+        subprotocols=[VISER_SUBPROTOCOL],  # type: ignore[list-item]
+        max_size=None,
+        compression=None,
+    ) as ws:
+        ws.recv(timeout=10)  # the scene
+        announce_camera(ws)
+        wait_until(lambda: bool(scene.server.get_clients()))
+        yield
 
 
 @pytest.fixture(
@@ -34,8 +52,11 @@ def viewer(params: VehicleParams) -> Iterator[DriveViewer]:
         wheelbase_m=params.vehicle.wheelbase_m,
         wheel_radius_m=params.tire.radius_m,
     )
-    yield scene
-    scene.stop()
+    try:
+        with watching(scene):
+            yield scene
+    finally:
+        scene.stop()
 
 
 def _spin(viewer: DriveViewer) -> float:
@@ -113,9 +134,10 @@ def test_the_viewer_shows_its_powertrains_gauges_and_readouts_only(powertrain: s
         scene = viewers._viewers[created.key]
         model = VehicleModel(params, n=1, dt_s=0.001)
         model.reset(speed_kph=60.0)
-        for _ in range(10):
-            model.step(0.4, 0.0, n_steps=100)
-            scene.update(model.x[0].copy(), 0.4, 0.0, False, 0.0)
+        with watching(scene):
+            for _ in range(10):
+                model.step(0.4, 0.0, n_steps=100)
+                scene.update(model.x[0].copy(), 0.4, 0.0, False, 0.0)
         assert scene.values is not None
         values = scene.values.content
         rpm = float(model.state.engine_speed_radps[0]) * 30 / math.pi
@@ -132,3 +154,39 @@ def test_the_viewer_shows_its_powertrains_gauges_and_readouts_only(powertrain: s
             assert "Engine" not in values and "Converter" not in values
     finally:
         viewers.close()
+
+
+def test_a_scene_nobody_watches_sends_nothing_and_is_current_once_watched() -> None:
+    params = load_vehicle("fcv_midsize")
+    scene = DriveViewer("unwatched", wheelbase_m=2.8, wheel_radius_m=params.tire.radius_m)
+    try:
+        model = VehicleModel(params, n=1, dt_s=0.001)
+        model.reset(speed_kph=50.0)
+        steps = round(FRAME_S / 0.001)
+        still, dial = _spin(scene), scene.speed_dial.content
+        angle, last_t = 0.0, None  # turned from the first update on, as each update's wheel
+        for _ in range(30):  # speed times the time since the previous; a second at 30 Hz
+            model.step(0.05, 0.0, n_steps=steps)
+            row = model.x[0].copy()
+            t = float(row[STATE_INDEX["time_s"]])
+            if last_t is not None:
+                angle += float(row[STATE_INDEX["wheel_speed_radps"]]) * (t - last_t)
+            last_t = t
+            scene.update(row, 0.05, 0.0, False, 0.0)  # nobody connected
+        assert _spin(scene) == still and scene.speed_dial.content == dial  # nothing sent
+        assert scene.world.position == pytest.approx((0.0, 0.0, 0.0))
+        with watching(scene):
+            model.step(0.05, 0.0, n_steps=steps)
+            row = model.x[0].copy()
+            assert last_t is not None
+            dt = float(row[STATE_INDEX["time_s"]]) - last_t
+            angle = (angle + float(row[STATE_INDEX["wheel_speed_radps"]]) * dt) % (2 * math.pi)
+            scene.update(row, 0.05, 0.0, False, 0.0)
+            # the wheels turned all along (the angle integrated while unwatched) and the
+            # world, the body and the gauges show the state of now
+            assert _spin(scene) == pytest.approx(angle, abs=1e-6)
+            distance = float(row[STATE_INDEX["distance_m"]])
+            assert scene.world.position[0] < 0 and distance > 10.0
+            assert scene.speed_dial.content != dial
+    finally:
+        scene.stop()
