@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # pytest-xdist workers of `make test` (auto: one per core; browser tests run one at a time)
 TEST_WORKERS ?= auto
 
-.PHONY: run test lint lint-js bench install
+.PHONY: run test checks kernel-cache lint lint-js bench install
 
 $(STAMP): pyproject.toml package.json package-lock.json
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,11 +24,21 @@ install: $(STAMP)
 run: $(STAMP)
 	$(PY) -m backend
 
-test: $(STAMP) lint-js
+# the checks and the kernel's compilation run side by side (two jobs), then the tests
+test: $(STAMP)
+	$(MAKE) --no-print-directory -j2 checks kernel-cache
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup
+
+checks: $(STAMP) lint-js
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
 	$(PY) -m mypy
-	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup
+
+# numba's on-disk cache of the model's compiled kernel, for both powertrains (what the Docker
+# image's build does too): the test workers and the studio's processes they start load it
+# instead of each compiling it first (about 45 s of a core apiece on a fresh clone)
+kernel-cache: $(STAMP)
+	$(PY) -m sim_core compare --vehicles fcv_midsize,conventional_midsize --conditions start_30 --no-progress >/dev/null
 
 # the pages' ES modules: ESLint (eslint.config.js) and the JSDoc type check (frontend/tsconfig.json)
 lint-js: $(STAMP)
