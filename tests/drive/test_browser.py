@@ -30,6 +30,12 @@ def _speed_kph(page) -> float:
     return float(page.inner_text("#speed"))
 
 
+def _throttle_applied(page) -> float:
+    """The throttle the server applied in the newest state (the page's bar, 0..1)."""
+    text = page.inner_text("#throttle-value")
+    return float(text.rstrip(" %")) / 100 if text.endswith("%") else 0.0
+
+
 def _camera_position(live: LiveServer, trial_id: int) -> np.ndarray:
     drive = live.app.state.drive_manager.drive(trial_id)
     cameras = drive.viewer.cameras()
@@ -79,7 +85,11 @@ def test_invite_drive_view_and_score(
         before = _camera_position(live_server, trial_id)
         page.keyboard.down("KeyW")
         deadline = time.monotonic() + 30
-        while _speed_kph(page) < 10 and time.monotonic() < deadline:
+        # held until the car moves and the server applied well over the 50 % the condition asks
+        # (the key presses the pedal progressively; the car may reach 10 km/h before that)
+        while (_speed_kph(page) < 10 or _throttle_applied(page) < 0.8) and (
+            time.monotonic() < deadline
+        ):
             time.sleep(0.2)
         page.keyboard.up("KeyW")
         assert _speed_kph(page) >= 10, "the speed gauge rises while the throttle key is held"
