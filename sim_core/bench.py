@@ -61,17 +61,20 @@ def _bench_vehicle(
     wall_tick = _timed(single_ticks)
 
     batch = VehicleModel(params, n=batch_n, dt_s=DT_S)
-    batch.reset(np.linspace(0.0, 120.0, batch_n))
+    speeds = np.linspace(0.0, 120.0, batch_n)
     throttle = np.linspace(0.0, 1.0, batch_n)
     batch_seconds = min(seconds, 5.0)
     batch_ticks = round(batch_seconds / (10 * DT_S))
 
     def batch_run() -> None:
-        batch.reset(np.linspace(0.0, 120.0, batch_n))
         for _ in range(batch_ticks):
             batch.step(throttle, 0.0, n_steps=10)
 
-    wall_batch, cpu_batch = min(_timed_cpu(batch_run) for _ in range(repeat))
+    def measured() -> tuple[float, float]:
+        batch.reset(speeds)  # every run from the same states (the reset is not timed)
+        return _timed_cpu(batch_run)
+
+    wall_batch, cpu_batch = min(measured() for _ in range(repeat))
 
     from sim_core.matrix import run_matrix
 
