@@ -266,6 +266,15 @@ class DriveViewer:
         self._build_scene()
         self._build_gui(title)
         self.server.on_client_connect(self._on_connect)
+        # the browsers connected, counted by their websockets: viser's own get_clients() counts
+        # a browser only from its first camera message, which its client sends once the view
+        # has changed; a view waiting for that to send its updates would never be drawn.
+        # (viser 1.1.1, pinned: the connection-level callbacks of its websocket server; they
+        # run on viser's event loop, update() only reads the set)
+        self._sockets: set[int] = set()
+        sockets = self.server._websock_server
+        sockets.on_client_connect(lambda conn: self._sockets.add(conn.client_id))
+        sockets.on_client_disconnect(lambda conn: self._sockets.discard(conn.client_id))
 
     # ---- set-up -------------------------------------------------------------------------
     def _build_scene(self) -> None:
@@ -563,6 +572,11 @@ class DriveViewer:
         self._chart[:] = np.nan
         self._chart_len = 0
 
+    @property
+    def watched(self) -> bool:
+        """Whether a browser is connected to this view now."""
+        return bool(self._sockets)
+
     def update(
         self, row: np.ndarray, throttle: float, brake: float, cruise: bool, jerk_mps3: float
     ) -> None:
@@ -587,7 +601,7 @@ class DriveViewer:
                 jerk_mps3,
             )
             self._chart_len = min(self._chart_len + 1, self._chart.shape[1])
-        if not self.server.get_clients():
+        if not self.watched:
             return  # nobody watches: gauges and charts are due again when somebody does
         self._update_scene(row)
         if t_s >= self._next_gauge_t:

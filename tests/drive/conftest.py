@@ -19,7 +19,6 @@ import pytest
 import zstandard
 from pydantic import SecretStr
 from websockets.sync.client import ClientConnection, connect
-from websockets.sync.connection import Connection
 
 from backend.settings import REPO_ROOT, Settings
 from tests.live import Live, live_studio
@@ -44,22 +43,6 @@ def bearer(token: str) -> dict[str, str]:
 
 LiveServer = Live
 VISER_SUBPROTOCOL = "viser-v1.1.1"
-
-
-def announce_camera(ws: Connection) -> None:
-    """Send what viser's browser client sends as soon as it has drawn: its camera. viser counts
-    a client as connected from then on, and a drive's 3D view sends its updates only while a
-    client is connected (backend.viewer.scene)."""
-    ws.send(
-        msgspec.msgpack.encode(
-            {
-                "type": "ViewerCameraMessage",
-                "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [-6.0, 0.0, 2.5], "fov": 1.0,
-                "near": 0.01, "far": 1000.0, "image_height": 480, "image_width": 640,
-                "look_at": [0.0, 0.0, 0.8], "up_direction": [0.0, 0.0, 1.0],
-            }
-        )
-    )  # fmt: skip
 
 
 def _viser_strings(obj: Any, out: list[str]) -> None:
@@ -87,7 +70,6 @@ def viewer_texts(live: Live, path: str, seconds: float = 2.0) -> str:
         max_size=None,
         compression=None,
     ) as viewer:
-        announce_camera(viewer)
         end = time.monotonic() + seconds
         while (left := end - time.monotonic()) > 0:
             try:

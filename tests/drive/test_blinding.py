@@ -11,7 +11,7 @@ import zstandard
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from .conftest import ADMIN, DriveClient, LiveServer, SessionOpener, announce_camera
+from .conftest import ADMIN, DriveClient, LiveServer, SessionOpener
 
 pytestmark = pytest.mark.integration
 Clients = Callable[..., DriveClient]
@@ -37,7 +37,6 @@ def _viewer_bytes(live: LiveServer, path: str, seconds: float = 3.0) -> bytes:
         max_size=None,
         compression=None,
     ) as viewer:
-        announce_camera(viewer)
         end = time.monotonic() + seconds
         while (left := end - time.monotonic()) > 0:
             try:

@@ -18,7 +18,7 @@ from sim_core.layout import STATE_INDEX
 from sim_core.model import VehicleModel
 from sim_core.params import VehicleParams, apply_overrides, load_vehicle
 
-from .conftest import VISER_SUBPROTOCOL, announce_camera, wait_until
+from .conftest import VISER_SUBPROTOCOL, wait_until
 
 FRAME_S = 1.0 / 30.0  # the viewer feed's rate
 
@@ -33,8 +33,7 @@ def watching(scene: DriveViewer) -> Iterator[None]:
         compression=None,
     ) as ws:
         ws.recv(timeout=10)  # the scene
-        announce_camera(ws)
-        wait_until(lambda: bool(scene.server.get_clients()))
+        wait_until(lambda: scene.watched)
         yield
 
 
@@ -188,5 +187,10 @@ def test_a_scene_nobody_watches_sends_nothing_and_is_current_once_watched() -> N
             distance = float(row[STATE_INDEX["distance_m"]])
             assert scene.world.position[0] < 0 and distance > 10.0
             assert scene.speed_dial.content != dial
+        wait_until(lambda: not scene.watched)  # the browser went away: nothing sent again
+        shown = np.array(scene.world.position)
+        model.step(0.05, 0.0, n_steps=steps)
+        scene.update(model.x[0].copy(), 0.05, 0.0, False, 0.0)
+        np.testing.assert_array_equal(scene.world.position, shown)
     finally:
         scene.stop()

@@ -16,7 +16,7 @@ from backend.viewer.host import RewindViewer, ViewerHost
 from sim_core.layout import STATE_FIELDS, STATE_INDEX
 from sim_core.params import load_vehicle
 
-from .conftest import announce_camera, wait_until
+from .conftest import wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -49,7 +49,6 @@ def test_viewers_run_in_their_own_process_and_stream_their_updates() -> None:
         ) as ws:
             scene = ws.recv(timeout=10)
             assert isinstance(scene, bytes) and len(scene) > 1000  # the scene, msgpack-encoded
-            announce_camera(ws)  # as the browser does once it has drawn
             with pytest.raises(TimeoutError):  # a static scene sends nothing more ...
                 while True:
                     ws.recv(timeout=1.0)
