@@ -14,9 +14,13 @@ camera's update rate (new camera poses drawn per second) and the frame rate. The
 finished and the stored trials' ``photon_latency`` is read back. ``--socket-drives K`` runs K
 more drives at the same time from drive_bench's websocket clients (the server's load of
 1 + K drives with one page measured: a panel's evaluators each have a computer of their own).
-Those clients (pedals at 50 Hz, every state and viewer message decoded in Python) run in a
-process of their own at the lowest CPU priority (nice 19): on a panel they run on the other
-evaluators' computers, here they may only use what the server and the measured page leave.
+Those clients (pedals at 50 Hz, every state message decoded in Python) run in a process of
+their own at the lowest CPU priority (nice 19): on a panel they run on the other evaluators'
+computers, here they may only use what the server and the measured page leave. They open no 3D
+view, as the evaluator pages of this session do not (its cue profile's driver's-eye view
+replaces the 3D chase view unless the evaluator switches that on); ``--socket-viewers`` has
+each also read its drive's 3D view (every viewer message decoded), as a page showing the chase
+view would.
 
 ``--viser-camera``: the alternative, the server moving a viser client's camera. One
 :class:`backend.viewer.scene.DriveViewer` in this process, in its driver's-eye camera, is fed
@@ -151,7 +155,7 @@ async def _drive_page(
 
 
 def _socket_drives_main(
-    ws_base: str, sockets: list[tuple[int, str]], seconds: float, out: Any
+    ws_base: str, sockets: list[tuple[int, str]], seconds: float, viewers: bool, out: Any
 ) -> None:
     """The drives without a page, in a child process at the lowest CPU priority; puts their
     pedal-to-state round trips (ms, pooled) on ``out``."""
@@ -160,7 +164,7 @@ def _socket_drives_main(
     async def run() -> list[Any]:
         results: list[Any] = await asyncio.gather(
             *(
-                _drive(ws_base, trial, token, seconds, i, True)
+                _drive(ws_base, trial, token, seconds, i, viewers)
                 for i, (trial, token) in enumerate(sockets)
             ),
             return_exceptions=True,
@@ -178,6 +182,7 @@ async def _photon(
     seconds: float,
     period_ms: float,
     low_res: bool,
+    socket_viewers: bool = False,
 ) -> list[Any]:
     from playwright.async_api import async_playwright
 
@@ -194,7 +199,7 @@ async def _photon(
                 # read) from the pages' start to their end (their cruise-assist run-up included)
                 others = ctx.Process(
                     target=_socket_drives_main,
-                    args=(ws_base, sockets, seconds + 10, rtts),
+                    args=(ws_base, sockets, seconds + 10, socket_viewers, rtts),
                     daemon=True,
                 )
                 others.start()
@@ -233,7 +238,12 @@ def _socket_trials(base: str, invites: list[dict[str, Any]]) -> list[tuple[int, 
 
 
 def photon(
-    drives: int, seconds: float, period_ms: float, low_res: bool, socket_drives: int = 0
+    drives: int,
+    seconds: float,
+    period_ms: float,
+    low_res: bool,
+    socket_drives: int = 0,
+    socket_viewers: bool = False,
 ) -> dict[str, Any]:
     """Run the pedal-to-photon benchmark with ``drives`` concurrent pages and
     ``socket_drives`` more drives from websocket clients."""
@@ -248,7 +258,9 @@ def photon(
             sockets = _socket_trials(base, invites[drives:])
             ws_base = "ws" + base[len("http") :]
             pages = asyncio.run(
-                _photon(invites[:drives], sockets, ws_base, seconds, period_ms, low_res)
+                _photon(
+                    invites[:drives], sockets, ws_base, seconds, period_ms, low_res, socket_viewers
+                )
             )
             trials = httpx.get(
                 f"{base}/api/sessions/{session_id}/trials",
@@ -269,6 +281,7 @@ def photon(
     return {
         "drives": drives,
         "socket_drives": socket_drives,
+        "socket_viewers": socket_viewers,
         "seconds": seconds,
         "low_res": low_res,
         "inputs": int(samples.size),
@@ -413,6 +426,9 @@ def main() -> None:
     parser.add_argument(
         "--socket-drives", type=int, default=0, help="more drives at once, without a page"
     )
+    parser.add_argument(
+        "--socket-viewers", action="store_true", help="the drives without a page read their 3D view"
+    )
     parser.add_argument("--viser-camera", action="store_true", help="measure the server path")
     parser.add_argument("--feed-hz", type=float, nargs="*", default=[30.0, 60.0])
     parser.add_argument("--json", action="store_true")
@@ -431,13 +447,17 @@ def main() -> None:
                 f" {r['server_cpu_share'] * 100:.0f} % of a CPU"
             )
         return
-    summary = photon(args.drives, args.seconds, args.period_ms, args.low_res, args.socket_drives)
+    summary = photon(
+        args.drives, args.seconds, args.period_ms, args.low_res, args.socket_drives,
+        args.socket_viewers,
+    )  # fmt: skip
     if args.json:
         print(json.dumps(summary, indent=2))
         return
     print(
         f"{summary['drives']} concurrent drive(s) in headless Chromium"
-        f" (+ {summary['socket_drives']} without a page)"
+        f" (+ {summary['socket_drives']} without a page"
+        f"{', reading their 3D view' if summary['socket_viewers'] else ''})"
         f"{' (low resolution)' if args.low_res else ''}, {args.seconds:g} s of key inputs each,"
         f" {summary['cpu_count']} CPUs, load average {summary['load_average']}"
     )
