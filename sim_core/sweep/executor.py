@@ -316,8 +316,14 @@ class DaskExecutor(Executor):
             while pending:
                 done = [i for i in pending if futures[i].done()]
                 for i in done:
-                    pending.discard(i)
                     future = futures[i]
+                    if future.status in ("lost", "pending"):
+                        # finished, then its result went with its worker before it was read
+                        # (while an earlier chunk was being handed on): the scheduler computes
+                        # it again because this client still holds the future
+                        self.record.event(t0, "result_lost", chunk=i)
+                        continue
+                    pending.discard(i)
                     if future.status == "finished":
                         yield i, future.result()
                         continue

@@ -191,7 +191,12 @@ def text_report(payload: dict[str, Any]) -> str:
 
     out.append("")
     for e in ex["events"]:
-        if e["event"] != "worker":
+        if e["event"] == "result_lost":
+            out.append(
+                f"at {e['t_s']:.1f} s: chunk {e['chunk']} had finished on a worker that died "
+                "before its result was read; it ran again"
+            )
+        elif e["event"] != "worker":
             extra = f", chunks {e['chunks']} were on it" if e.get("chunks") else ""
             out.append(f"at {e['t_s']:.1f} s: {e['event'].replace('_', ' ')} {e['worker']}{extra}")
     for r in ex["rescheduled_chunks"]:

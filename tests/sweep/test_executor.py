@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import signal
 import socket
+import time
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,9 @@ from sim_core.sweep import (
     SweepDefinition,
     run_sweep,
 )
-from sim_core.sweep.chunk import clean
+from sim_core.sweep.chunk import clean, run_chunk
+from sim_core.sweep.design import design_points
+from sim_core.sweep.runner import make_tasks
 
 from .conftest import CONDITIONS
 
@@ -92,6 +95,52 @@ def test_a_worker_killed_mid_sweep_costs_only_its_chunk(
     ran_on = {c["index"]: c["worker"] for c in ex["chunk_records"]}
     assert all(ran_on[i] != killed["worker"] for i in again)
     assert sorted(ran_on) == list(range(6))  # every chunk ran to the end once
+
+
+def _wait(what: str, ok: Any, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not ok():
+        assert time.monotonic() < deadline, f"timed out waiting until {what}"
+        time.sleep(0.02)
+
+
+def test_a_finished_chunk_lost_with_its_worker_before_it_was_read_runs_again(
+    cluster: Any, small_sweep: SweepDefinition, local_payload: dict[str, Any],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    """The race CI once hit: chunks finish, the executor hands the first on, and while it is
+    with the caller the workers holding the others' results die. Those chunks are computed
+    again on the restarted workers; the sweep neither stops nor loses them."""
+    from distributed import Client
+
+    import sim_core.sweep.executor as executor_module
+
+    # one long look at the cluster: every chunk has finished before the executor hands the
+    # first one on, so the others' results are the ones that go with the workers
+    monkeypatch.setattr(executor_module, "POLL_S", 5.0)
+    tasks = make_tasks(small_sweep, design_points(small_sweep), 1)
+    executor = DaskExecutor(cluster.scheduler_address)
+    with executor, Client(cluster.scheduler_address, set_as_default=False) as watcher:
+        _wait("both workers are up", lambda: len(watcher.scheduler_info()["workers"]) == 2)
+        pids = watcher.run(os.getpid)
+        chunks = executor.run(run_chunk, tasks)
+        first_index, first = next(chunks)
+        mine = [f for k, f in executor.client.futures.items() if str(k).startswith("sweep-")]
+        assert len(mine) == len(tasks) and all(f.status == "finished" for f in mine)
+        for pid in pids.values():  # no worker is left to compute them again at once
+            os.kill(pid, signal.SIGKILL)
+        _wait("the executor's client saw the results go",
+              lambda: sum(f.status == "lost" for f in mine) == len(tasks))  # fmt: skip
+        rest = list(chunks)
+    got = {first_index: first} | dict(rest)
+    assert sorted(got) == list(range(len(tasks)))
+    variants = {v["variant"]: v for out in got.values() for v in out["variants"]}
+    assert [variants[i]["results"] for i in sorted(variants)] == [
+        v["results"] for v in local_payload["variants"]
+    ]
+    lost = sorted(e["chunk"] for e in executor.record.events if e["event"] == "result_lost")
+    assert lost == sorted(set(range(len(tasks))) - {first_index}), executor.record.events
+    assert all(got[i]["worker"] not in pids for i in lost)  # computed again on new workers
 
 
 def _free_port() -> int:
