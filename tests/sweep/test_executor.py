@@ -8,6 +8,7 @@ import signal
 import socket
 import time
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
@@ -115,22 +116,32 @@ def test_a_finished_chunk_lost_with_its_worker_before_it_was_read_runs_again(
 
     import sim_core.sweep.executor as executor_module
 
-    # one long look at the cluster: every chunk has finished before the executor hands the
-    # first one on, so the others' results are the ones that go with the workers
-    monkeypatch.setattr(executor_module, "POLL_S", 5.0)
     tasks = make_tasks(small_sweep, design_points(small_sweep), 1)
     executor = DaskExecutor(cluster.scheduler_address)
+
+    def mine() -> list[Any]:
+        futures = executor.client.futures.items()
+        return [f for k, f in futures if str(k).startswith("sweep-chunk-")]
+
+    def finished() -> bool:
+        return len(mine()) == len(tasks) and all(f.status == "finished" for f in mine())
+
+    def every_chunk_finished(_poll_s: float) -> None:
+        _wait("every chunk has finished", finished)
+
+    # the executor's look at the cluster lasts until every chunk has finished: it then hands
+    # the first one on with the others' results still on the workers
+    monkeypatch.setattr(executor_module, "time", SimpleNamespace(
+        perf_counter=time.perf_counter, sleep=every_chunk_finished))  # fmt: skip
     with executor, Client(cluster.scheduler_address, set_as_default=False) as watcher:
         _wait("both workers are up", lambda: len(watcher.scheduler_info()["workers"]) == 2)
         pids = watcher.run(os.getpid)
         chunks = executor.run(run_chunk, tasks)
         first_index, first = next(chunks)
-        mine = [f for k, f in executor.client.futures.items() if str(k).startswith("sweep-")]
-        assert len(mine) == len(tasks) and all(f.status == "finished" for f in mine)
         for pid in pids.values():  # no worker is left to compute them again at once
             os.kill(pid, signal.SIGKILL)
         _wait("the executor's client saw the results go",
-              lambda: sum(f.status == "lost" for f in mine) == len(tasks))  # fmt: skip
+              lambda: sum(f.status == "lost" for f in mine()) == len(tasks))  # fmt: skip
         rest = list(chunks)
     got = {first_index: first} | dict(rest)
     assert sorted(got) == list(range(len(tasks)))
