@@ -18,7 +18,7 @@ import pytest
 import schemathesis
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
-from hypothesis import HealthCheck, Phase, assume, given, settings
+from hypothesis import HealthCheck, Phase, given, reject, settings
 from hypothesis.errors import Unsatisfiable
 from schemathesis.config import SchemathesisConfig
 from schemathesis.core.failures import FailureGroup
@@ -44,11 +44,22 @@ valid data (2xx, 401, 403, 404, 409, …): a 422 naming a field the server check
 data (an unknown vehicle name, an indicator of another condition, a refit of an unknown term)."""
 
 
+HOPELESS = 40
+"""Invalid cases in a row that negate only the Authorization header, with none sent yet: the
+operation has nothing else to break (no body, no parameter whose negation stays invalid
+on the wire). Hypothesis would go on drawing some 450 of them before it gives up."""
+
+
+class _NothingToNegate(Exception):
+    pass
+
+
 def _check_operation(
     operation: Any, mode: GenerationMode, headers: dict[str, str], failures: list[str]
 ) -> int:
     """Run ``MAX_EXAMPLES`` generated requests of one mode; their count (failures appended)."""
     sent = 0
+    rejected = 0
 
     @given(case=operation.as_strategy(generation_mode=mode))
     @settings(
@@ -59,13 +70,17 @@ def _check_operation(
         suppress_health_check=list(HealthCheck),
     )
     def run(case: schemathesis.Case) -> None:
-        nonlocal sent
+        nonlocal sent, rejected
         if mode is GenerationMode.NEGATIVE and case.meta is not None:
             # a negated header is the Authorization one, and ``headers`` puts it back: such a
             # case is no invalid request (with an undeclared query parameter beside it, one
             # the API rightly ignores, schemathesis would report its 200 as accepted)
             header = case.meta.components.get(ParameterLocation.HEADER)
-            assume(header is None or not header.mode.is_negative)
+            if header is not None and header.mode.is_negative:
+                rejected += 1
+                if sent == 0 and rejected >= HOPELESS:
+                    raise _NothingToNegate
+                reject()
         sent += 1
         response = case.call(headers=headers)
         STATISTICS["5xx"] += response.status_code >= 500
@@ -73,7 +88,7 @@ def _check_operation(
 
     try:
         run()
-    except Unsatisfiable:  # nothing to break: no parameters, no body
+    except (Unsatisfiable, _NothingToNegate):  # nothing to break: no parameters, no body
         assert mode is GenerationMode.NEGATIVE, operation.label
     except (Exception, FailureGroup) as exc:  # a failed check: report every operation's
         failures.append(f"{operation.label} ({mode}): {exc}")
