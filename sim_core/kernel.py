@@ -73,6 +73,7 @@ import numpy as np
 from numba import njit
 
 from sim_core import layout as L
+from sim_core import numba_cache as numba_cache  # before the first njit: the cache's stamp
 from sim_core.components import (
     battery,
     body,
