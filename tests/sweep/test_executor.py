@@ -76,10 +76,18 @@ def test_a_worker_killed_mid_sweep_costs_only_its_chunk(
         def kill_a_busy_worker(done: int, total: int, sim_s: float, wall_s: float) -> None:
             if done < 1 or killed:
                 return
-            busy = [w for w, keys in watcher.processing().items() if keys]
-            if busy:
-                killed["worker"] = busy[0]
-                os.kill(pids[busy[0]], signal.SIGKILL)
+            for worker, keys in watcher.processing().items():
+                if not keys:
+                    continue
+                # frozen first: a chunk it has is then still on it when it dies (a chunk may
+                # end between a look at the cluster and a kill: then nothing is rescheduled)
+                os.kill(pids[worker], signal.SIGSTOP)
+                time.sleep(0.5)  # what it sent before reaches the scheduler
+                if watcher.processing().get(worker):
+                    killed["worker"] = worker
+                    os.kill(pids[worker], signal.SIGKILL)
+                    return
+                os.kill(pids[worker], signal.SIGCONT)
 
         payload = run_sweep(
             small_sweep, DaskExecutor(cluster.scheduler_address), chunk_size=1,
