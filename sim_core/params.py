@@ -1147,9 +1147,21 @@ def _absent_section(data: dict[str, Any], path: str) -> bool:
     return False
 
 
+def numeric_kind(annotation: Any) -> Literal["int", "float"] | None:
+    """``"int"``/``"float"`` for a number field (also ``float | None``), else None."""
+    args = get_args(annotation) if get_origin(annotation) in (Union, UnionType) else (annotation,)
+    kinds = {a for a in args if a is not type(None)}
+    if kinds == {int}:
+        return "int"
+    if kinds and kinds <= {int, float}:
+        return "float"
+    return None
+
+
 def parameter_table(params: VehicleParams) -> list[dict[str, Any]]:
-    """One row per dotted path: path, value, unit, description, minimum, maximum and whether
-    each bound is exclusive (``gt``/``lt``: the value must differ from it) or inclusive.
+    """One row per dotted path: path, value, unit, description, minimum, maximum, whether
+    each bound is exclusive (``gt``/``lt``: the value must differ from it) or inclusive, and
+    whether the value is a whole number (``integer``: cell counts, a gear).
 
     Paths in sections the vehicle's powertrain does not use (absent sections) are left out.
     """
@@ -1172,6 +1184,7 @@ def parameter_table(params: VehicleParams) -> list[dict[str, Any]]:
                 "maximum": hi,
                 "minimum_exclusive": lo_open,
                 "maximum_exclusive": hi_open,
+                "integer": numeric_kind(field.annotation) == "int",
             }
         )
     return rows

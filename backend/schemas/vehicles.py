@@ -51,6 +51,10 @@ class ParameterRow(BaseModel):
     maximum_exclusive: bool = Field(
         description="the value must be less than maximum (else at most maximum)"
     )
+    integer: bool = Field(
+        description="a whole number (cell counts, a gear): a fractional value is refused, and "
+        "a sweep of it needs whole START and STOP"
+    )
 
 
 class VehicleDetail(VehicleSummary):

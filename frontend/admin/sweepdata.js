@@ -58,8 +58,9 @@ export function short(value, digits = 4) {
 }
 
 /**
- * A starting range for a newly varied parameter: its value ± 20 % (whole numbers for a whole
- * value), each end kept inside the allowed range; empty ends when the vehicle has no value.
+ * A starting range for a newly varied parameter: its value ± 20 % (whole numbers for a
+ * whole-number parameter), each end kept inside the allowed range; empty ends when the vehicle
+ * has no value.
  * @param {ParameterRow} row
  * @returns {[string, string]}
  */
@@ -73,7 +74,7 @@ export function defaultRange(row) {
     lo = row.minimum;
     hi = row.minimum + 0.1 * (row.maximum - row.minimum);
   } else return value === null ? ["", ""] : [String(value), ""];
-  const round = (/** @type {number} */ x) => (value !== null && Number.isInteger(value) ? Math.round(x) : Number(x.toPrecision(4)));
+  const round = (/** @type {number} */ x) => (row.integer ? Math.round(x) : Number(x.toPrecision(4)));
   [lo, hi] = [round(lo), round(hi)];
   const keep = (/** @type {number} */ x) => (inside(row, x) ? String(x) : value !== null && inside(row, value) ? String(value) : "");
   return [keep(lo), keep(hi)];
@@ -82,7 +83,8 @@ export function defaultRange(row) {
 /**
  * What is wrong with one varied range before it is sent (sim_core.sweep.definition's checks
  * that need only the parameter's row): a missing or non-finite end, START not below STOP, an
- * end outside the allowed range, a grid COUNT below 2 or not whole. Empty: nothing.
+ * end outside the allowed range, a fractional end of a whole-number parameter, a grid COUNT
+ * below 2 or not whole. Empty: nothing.
  * @param {ParameterRow} row
  * @param {{ start: string, stop: string, count: string }} text the inputs' text
  * @param {Sample} sample
@@ -98,6 +100,9 @@ export function varyProblems(row, text, sample) {
     if (!(start < stop)) problems.push(`START must be below STOP, got ${start}:${stop}`);
     for (const [name, value] of /** @type {[string, number][]} */ ([["START", start], ["STOP", stop]])) {
       if (!inside(row, value)) problems.push(`${name} ${value} is outside the allowed range ${rangeText(row)} of ${row.path}`);
+    }
+    if (row.integer && !(Number.isInteger(start) && Number.isInteger(stop))) {
+      problems.push(`${row.path} is a whole number: give whole START and STOP`);
     }
   }
   if (sample === "grid") {

@@ -27,7 +27,7 @@ import { conditionPicker } from "./sessions.js";
 /**
  * One dotted parameter path of a vehicle (ParameterRow); an exclusive bound is not allowed
  * itself.
- * @typedef {{ path: string, value: unknown, unit: string, description: string, minimum: number | null, maximum: number | null, minimum_exclusive: boolean, maximum_exclusive: boolean }} ParameterRow
+ * @typedef {{ path: string, value: unknown, unit: string, description: string, minimum: number | null, maximum: number | null, minimum_exclusive: boolean, maximum_exclusive: boolean, integer: boolean }} ParameterRow
  */
 
 /** @typedef {Vehicle & { parameters: ParameterRow[] }} VehicleDetail */
@@ -180,7 +180,7 @@ function parameterForm(detail) {
               name: row.path,
               value: valueText(row.value),
               type: typeof row.value === "number" ? "number" : "text",
-              step: "any",
+              step: row.integer ? "1" : "any",
               min: row.minimum ?? undefined,
               max: row.maximum ?? undefined,
               disabled: !editable,
@@ -212,6 +212,10 @@ function parameterForm(detail) {
       } catch {
         error.textContent = "not valid JSON";
         throw new Error(`${path}: not valid JSON`);
+      }
+      if (row.integer && !Number.isInteger(overrides[path])) {
+        error.textContent = "a whole number";
+        throw new Error(`${path}: give a whole number, got ${input.value}`);
       }
     }
     return overrides;

@@ -26,8 +26,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import UnionType
-from typing import Any, Literal, Union, get_args, get_origin
+from typing import Any, Literal
 
 from sim_core.conditions import select_conditions
 from sim_core.params import (
@@ -36,6 +35,7 @@ from sim_core.params import (
     VehicleParams,
     apply_overrides,
     load_vehicle,
+    numeric_kind,
     parameter_table,
 )
 
@@ -132,17 +132,6 @@ def parse_vary(text: str) -> tuple[str, float, float, int | None]:
         ) from None
 
 
-def _numeric_kind(annotation: Any) -> Literal["int", "float"] | None:
-    """``"int"``/``"float"`` for a number field (also ``float | None``), else None."""
-    args = get_args(annotation) if get_origin(annotation) in (Union, UnionType) else (annotation,)
-    kinds = {a for a in args if a is not type(None)}
-    if kinds == {int}:
-        return "int"
-    if kinds and kinds <= {int, float}:
-        return "float"
-    return None
-
-
 def _range_text(row: dict[str, Any]) -> str:
     lo, hi = row["minimum"], row["maximum"]
     left = "(" if row["minimum_exclusive"] else "["
@@ -176,7 +165,7 @@ def check_vary(
         raise SweepError(
             where, f"section {section!r} is not used by powertrain {base.powertrain!r}"
         )
-    kind = _numeric_kind(PARAMETER_PATHS[path].annotation)
+    kind = numeric_kind(PARAMETER_PATHS[path].annotation)
     if kind is None:
         raise SweepError(where, "not a number parameter: only numbers can be swept")
     if not (math.isfinite(start) and math.isfinite(stop)):

@@ -142,7 +142,9 @@ def test_conventional_preset_parameter_table_and_variants(client: TestClient) ->
         "path": "engine.peak_torque_Nm", "value": None, "unit": "N·m",
         "description": rows["engine.peak_torque_Nm"]["description"],
         "minimum": 10, "maximum": 3000, "minimum_exclusive": True, "maximum_exclusive": False,
+        "integer": False,
     }  # fmt: skip
+    assert rows["torque_converter.lockup_min_gear"]["integer"] is True  # a gear: a whole number
     assert rows["engine.peak_torque_Nm"]["value"] == 249.5
     assert rows["engine.idle_speed_rpm"]["unit"] == "rpm"
     assert rows["transmission.final_drive_ratio"]["value"] == 2.8
