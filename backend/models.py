@@ -529,6 +529,10 @@ class Sweep(Base):
         EnumString(RunStatus), default=RunStatus.QUEUED, index=True
     )
     progress: Mapped[float] = mapped_column(Float, default=0.0)
+    sim_s: Mapped[float | None] = mapped_column(Float)
+    """Simulated seconds of the variants done so far (at the end: the execution's total)."""
+    run_wall_s: Mapped[float | None] = mapped_column(Float)
+    """Wall seconds the sweep had run when ``sim_s`` was reached."""
     vehicle: Mapped[str] = mapped_column(String(120))
     preset: Mapped[str] = mapped_column(String(120))
     overrides: Mapped[dict[str, Any]] = mapped_column(default=dict)

@@ -341,7 +341,7 @@ class RunWorker:
             payload: Any  # a float, a RunOutcome or an error text, as _worker_main sends them
             kind, payload = message
             if kind == "progress":
-                self._set_progress(run_id, payload)
+                self._set_progress(run_id, self.progress_values(payload))
             elif kind == "done":
                 self._finish(run_id, status=RunStatus.DONE, **self.outcome_values(payload))
                 return
@@ -360,12 +360,16 @@ class RunWorker:
                 )
                 return
 
-    def _set_progress(self, run_id: int, fraction: float) -> None:
+    def progress_values(self, payload: Any) -> dict[str, Any]:
+        """The columns a progress message sets (a run's: its fraction done)."""
+        return {"progress": float(payload)}
+
+    def _set_progress(self, run_id: int, values: dict[str, Any]) -> None:
         with self._sessions() as db:
             db.execute(
                 update(self.model)
                 .where(self.model.id == run_id, self.model.status == RunStatus.RUNNING)
-                .values(progress=fraction)
+                .values(**values)
             )
             db.commit()
 

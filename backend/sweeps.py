@@ -37,6 +37,16 @@ def sweep_table_name(sweep_id: int) -> str:
 
 
 @dataclass(frozen=True)
+class SweepProgress:
+    """A progress message of the worker process: the fraction of the variants done, their
+    simulated seconds and the wall seconds the sweep has run."""
+
+    fraction: float
+    sim_s: float
+    wall_s: float
+
+
+@dataclass(frozen=True)
 class SweepOutcome:
     """The worker process's answer: the summary for the database and the table's file name."""
 
@@ -65,7 +75,8 @@ class SweepJob:
     scheduler: str | None = None
 
     def execute(self, send_progress: Any) -> SweepOutcome:
-        """Run the sweep (in the worker process); ``send_progress(p)`` gets 0..1."""
+        """Run the sweep (in the worker process); ``send_progress`` gets a
+        :class:`SweepProgress` now and then."""
         from sim_core.params import apply_overrides, load_vehicle
         from sim_core.sweep import SCHEDULER_ENV, define_sweep, executor_for, run_sweep
         from sim_core.sweep.report import write_table
@@ -90,11 +101,11 @@ class SweepJob:
             )
         last = [0.0]
 
-        def progress(done: int, total: int, _sim_s: float, _wall_s: float) -> None:
+        def progress(done: int, total: int, sim_s: float, wall_s: float) -> None:
             now = time.monotonic()
             if now - last[0] >= self.progress_interval_s:
                 last[0] = now
-                send_progress(done / total if total else 0.0)
+                send_progress(SweepProgress(done / total if total else 0.0, sim_s, wall_s))
 
         executor = executor_for(self.scheduler, workers=self.workers, field=SCHEDULER_ENV)
         payload = run_sweep(defn, executor, pareto=self.pareto, on_progress=progress)
@@ -167,4 +178,13 @@ class SweepWorker(RunWorker):
         )
 
     def outcome_values(self, outcome: Any) -> dict[str, Any]:
-        return {"summary": outcome.summary, "table": outcome.table}
+        execution = outcome.summary["execution"]
+        return {
+            "summary": outcome.summary,
+            "table": outcome.table,
+            "sim_s": execution["sim_s"],
+            "run_wall_s": execution["wall_s"],
+        }
+
+    def progress_values(self, payload: Any) -> dict[str, Any]:
+        return {"progress": payload.fraction, "sim_s": payload.sim_s, "run_wall_s": payload.wall_s}

@@ -101,6 +101,14 @@ class SweepSummary(BaseModel):
     id: int
     status: RunStatus
     progress: float
+    sim_s: float | None = Field(
+        description="simulated seconds of the variants done so far (null before the first "
+        "progress; once done, the execution's total)"
+    )
+    sim_s_per_wall_s: float | None = Field(
+        description="sim_s over the wall time the sweep had run by then: the throughput while "
+        "it runs (null before any variant is done)"
+    )
     vehicle: str
     preset: str
     overrides: dict[str, Any]

@@ -35,6 +35,8 @@ SUMMARY_COLUMNS = (
     Sweep.id,
     Sweep.status,
     Sweep.progress,
+    Sweep.sim_s,
+    Sweep.run_wall_s,
     Sweep.vehicle,
     Sweep.preset,
     Sweep.overrides,
@@ -153,6 +155,12 @@ def _summary_fields(sweep: Sweep) -> dict[str, Any]:
         "id": sweep.id,
         "status": sweep.status,
         "progress": sweep.progress,
+        "sim_s": sweep.sim_s,
+        "sim_s_per_wall_s": (
+            sweep.sim_s / sweep.run_wall_s
+            if sweep.sim_s and sweep.run_wall_s and sweep.run_wall_s > 0
+            else None
+        ),
         "vehicle": sweep.vehicle,
         "preset": sweep.preset,
         "overrides": sweep.overrides,

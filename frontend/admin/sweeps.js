@@ -43,6 +43,8 @@ import {
  * @property {number} id
  * @property {"queued" | "running" | "done" | "failed"} status
  * @property {number} progress 0–1
+ * @property {number | null} sim_s simulated seconds of the variants done so far
+ * @property {number | null} sim_s_per_wall_s sim_s over the wall time run by then
  * @property {string} vehicle
  * @property {string} preset
  * @property {Record<string, unknown>} overrides
@@ -878,7 +880,11 @@ export async function sweepPage(main, id) {
       if (sweep.status === "running" && first === null) first = now;
       const left = first ? secondsLeft(first, now) : null;
       parts.push(left === null ? "time left: estimated once it progresses" : `about ${duration(left)} left`);
-      parts.push("simulated s per wall s: in the execution record once it ends");
+      parts.push(
+        sweep.sim_s_per_wall_s === null
+          ? "simulated s per wall s: once a variant is done"
+          : `${short(sweep.sim_s_per_wall_s, 3)} simulated s per wall s so far`,
+      );
     } else if (sweep.execution) {
       const ex = sweep.execution;
       parts.push(`${short(ex.sim_s_per_wall_s, 3)} simulated s per wall s over ${duration(ex.wall_s)}`);

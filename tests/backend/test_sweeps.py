@@ -5,9 +5,11 @@ and used in a panel session, deletion."""
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pandas as pd
@@ -19,6 +21,7 @@ from backend.app import create_app
 from backend.domain import RunStatus
 from backend.models import Sweep
 from backend.settings import Settings
+from backend.sweeps import SweepJob, SweepProgress
 from tests.app_state import app_state
 
 from .conftest import ADMIN
@@ -128,6 +131,11 @@ def test_a_small_sweep_end_to_end_then_a_panel_of_its_variants(sweeps: TestClien
     sweep = _wait(client, sweep_id)
     assert sweep["status"] == "done", sweep["error"]
     assert sweep["progress"] == 1.0
+    ex = sweep["execution"]  # once done, the live figures are the execution's totals
+    assert sweep["sim_s"] == pytest.approx(ex["sim_s"]) and ex["sim_s"] > 0
+    assert sweep["sim_s_per_wall_s"] == pytest.approx(ex["sim_s"] / ex["wall_s"])
+    listed = client.get("/api/sweeps", headers=ADMIN).json()["sweeps"]
+    assert [s["sim_s"] for s in listed if s["id"] == sweep_id] == [sweep["sim_s"]]
     assert sweep["paths"] == ["vehicle.mass_kg"] and sweep["condition_count"] == 1
     assert sweep["execution"]["executor"] == "in-process"
     assert sweep["execution"]["rescheduled_chunks"] == []
@@ -212,3 +220,25 @@ def test_sweeps_left_running_by_a_stopped_server_are_marked_failed(settings: Set
         listed = client.get("/api/sweeps", headers=ADMIN).json()["sweeps"]
         assert [s["status"] for s in listed] == ["done", "failed", "failed"]
         assert all("interrupted" in s["error"] for s in listed if s["status"] == "failed")
+
+
+def test_a_running_sweep_sends_its_simulated_seconds_and_wall_time(tmp_path: Path) -> None:
+    """The worker process's progress messages while the sweep runs (every chunk here): the
+    fraction done, the simulated seconds so far (the variants' own, summed) and the wall time,
+    both growing; the last ones are the execution's totals."""
+    job = SweepJob(
+        sweep_id=1, preset="fcv_midsize", overrides={}, vary=["vehicle.mass_kg=1700:2100:8"],
+        sample="grid", n=None, seed=1, conditions=["start_30"], pareto=None, reference=None,
+        source="fcv_midsize", traces_dir=tmp_path, progress_interval_s=0.0, workers=1,
+    )  # fmt: skip
+    seen: list[SweepProgress] = []
+    outcome = job.execute(seen.append)
+    assert seen[0] == SweepProgress(0.0, 0.0, 0.0)  # before the first chunk
+    running = seen[1:]
+    assert len(running) >= 2 and running[-1].fraction == 1.0
+    for before, after in itertools.pairwise(running):
+        assert after.fraction > before.fraction
+        assert after.sim_s > before.sim_s and after.wall_s >= before.wall_s
+    ex = outcome.summary["execution"]
+    assert running[-1].sim_s == pytest.approx(ex["sim_s"])
+    assert 0 < running[-1].wall_s <= ex["wall_s"]
