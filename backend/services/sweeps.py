@@ -157,9 +157,7 @@ def _summary_fields(sweep: Sweep) -> dict[str, Any]:
         "progress": sweep.progress,
         "sim_s": sweep.sim_s,
         "sim_s_per_wall_s": (
-            sweep.sim_s / sweep.run_wall_s
-            if sweep.sim_s and sweep.run_wall_s and sweep.run_wall_s > 0
-            else None
+            sweep.sim_s / sweep.run_wall_s if sweep.sim_s and sweep.run_wall_s else None
         ),
         "vehicle": sweep.vehicle,
         "preset": sweep.preset,
