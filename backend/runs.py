@@ -15,6 +15,7 @@ starts anyway, so ``/api/health`` can say what is wrong).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import logging
 import math
@@ -208,6 +209,7 @@ class RunWorker:
         self._thread: threading.Thread | None = None
         self._process: multiprocessing.process.BaseProcess | None = None
         self._conn: Connection | None = None
+        self._exit_handler = False
 
     def start(self) -> None:
         """Fail runs left over from a previous server, then start dispatching."""
@@ -257,15 +259,21 @@ class RunWorker:
             self._shutdown_process()
             ctx = multiprocessing.get_context("spawn")
             parent, child = ctx.Pipe()
+            # not a daemon: a sweep's local executor starts a process pool from it, which a
+            # daemonic process may not have; stop() ends it, and so does the interpreter's exit
+            # (atexit runs the handler below before multiprocessing's own joins the process)
             self._process = ctx.Process(
                 target=_worker_main,
                 args=(child,),
                 name=self.what.replace(" ", "-") + "-worker",
-                daemon=True,
+                daemon=False,
             )
             self._process.start()
             child.close()
             self._conn = parent
+            if not self._exit_handler:
+                atexit.register(self._shutdown_process)
+                self._exit_handler = True
         return self._conn
 
     def _shutdown_process(self, grace_s: float = 2.0) -> None:

@@ -15,18 +15,20 @@ from sqlalchemy.orm import Session, sessionmaker
 from backend.db import Database
 from backend.runs import RunWorker
 from backend.settings import Settings
+from backend.sweeps import SweepWorker
 from backend.traces import TraceStore
 
 
 @dataclass(frozen=True)
 class AppState:
-    """The studio's settings, database, session factory, trace store and run worker."""
+    """The studio's settings, database, session factory, trace store, run and sweep workers."""
 
     settings: Settings
     database: Database
     session_factory: sessionmaker[Session]
     trace_store: TraceStore
     run_worker: RunWorker
+    sweep_worker: SweepWorker
 
 
 def app_state(app: FastAPI | TestClient) -> AppState:
@@ -41,4 +43,5 @@ def app_state(app: FastAPI | TestClient) -> AppState:
         session_factory=state.session_factory,
         trace_store=state.trace_store,
         run_worker=state.run_worker,
+        sweep_worker=state.sweep_worker,
     )

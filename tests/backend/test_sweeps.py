@@ -7,6 +7,7 @@ from __future__ import annotations
 import io
 import itertools
 import json
+import os
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -242,3 +243,35 @@ def test_a_running_sweep_sends_its_simulated_seconds_and_wall_time(tmp_path: Pat
     ex = outcome.summary["execution"]
     assert running[-1].sim_s == pytest.approx(ex["sim_s"])
     assert 0 < running[-1].wall_s <= ex["wall_s"]
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (Linux's /proc)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def test_a_sweep_on_the_default_local_pool_of_worker_processes(settings: Settings) -> None:
+    """Two local workers, as the studio runs a sweep by default on a two-core machine: the
+    sweep worker process starts the pool (it may have children: it is no daemon) and the
+    studio's stop ends every process it started."""
+    with TestClient(create_app(settings.model_copy(update={"sweep_workers": 2}))) as client:
+        body = {**SMALL, "vary": [{**MASS, "count": 4}]}
+        accepted = client.post("/api/sweeps", json=body, headers=ADMIN)
+        assert accepted.status_code == 202, accepted.text
+        sweep = _wait(client, accepted.json()["id"])
+        assert sweep["status"] == "done", sweep["error"]
+        ex = sweep["execution"]
+        assert ex["executor"] == "local" and ex["workers"] == 2 and ex["chunks"] == 4
+        process = app_state(client).sweep_worker._process
+        assert process is not None and process.pid is not None and _running(process.pid)
+        ran_in = {int(c["worker"].rsplit(":", 1)[1]) for c in ex["chunk_records"]}
+        assert not ran_in & {process.pid, os.getpid()}  # in the pool's own processes
+    started = ran_in | {process.pid}
+    deadline = time.monotonic() + 10
+    while any(_running(pid) for pid in started) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [pid for pid in started if _running(pid)]
